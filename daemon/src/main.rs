@@ -1,0 +1,74 @@
+//! `rtmaster`: the master daemon and its tools. Each subcommand lives in its own module.
+
+mod inspect;
+mod launch;
+mod logger;
+mod master;
+mod sim;
+
+use clap::{Parser, Subcommand};
+use rtmaster_shared::config::{Config, DEFAULT_TOML};
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "rtmaster", version, about = "1 kHz real-time joint master with TDC / ST-TDC, logging every cycle to MCAP")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The daemon: the real-time master loop over iceoryx2.
+    Run(master::Args),
+    /// The main job: the daemon plus one joint-emulator process per joint, then a results table.
+    Launch(launch::Args),
+    /// The closed loop in one process against the exact leg model (no bus).
+    Sim(sim::Args),
+    /// Summarise, tabulate, export or plot an MCAP log (file or session folder).
+    Inspect(inspect::Args),
+    /// Configuration tools.
+    Config(ConfigArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ConfigArgs {
+    /// Print the built-in default configuration (TOML).
+    #[arg(long)]
+    print_default: bool,
+    /// Check a configuration file and report the first error (key, value, file).
+    #[arg(long, value_name = "FILE")]
+    check: Option<std::path::PathBuf>,
+}
+
+fn config_main(args: ConfigArgs) -> Result<(), String> {
+    if args.print_default {
+        print!("{DEFAULT_TOML}");
+    }
+    if let Some(path) = args.check {
+        Config::load(&path).map_err(|e| e.to_string())?;
+        println!("{}: ok", path.display());
+    }
+    if !args.print_default {
+        return Ok(());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => master::main(a),
+        Command::Launch(a) => launch::main(a),
+        Command::Sim(a) => sim::main(a),
+        Command::Inspect(a) => inspect::main(a),
+        Command::Config(a) => config_main(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("rtmaster: error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! The configuration schema: one struct per TOML table, units in every key name.
+//!
+//! Parsing (`serde`, unknown keys rejected) only checks shape and types; `validate.rs` checks ranges
+//! and consistency, so every error can name the key, the value and the file.
+
+use serde::{Deserialize, Serialize};
+
+/// Number of pitch joints in one leg (hip, knee, ankle).
+pub const JOINTS_PER_LEG: usize = 3;
+/// Most legs a configuration may hold (fixed-size records and frames are sized from it).
+pub const MAX_LEGS: usize = 4;
+/// Most joints in the whole robot.
+pub const MAX_JOINTS: usize = MAX_LEGS * JOINTS_PER_LEG;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub scenario: ScenarioName,
+    pub cycle: CycleConfig,
+    pub robot: RobotConfig,
+    pub legs: Vec<LegConfig>,
+    pub drive: DriveConfig,
+    pub model: ModelConfig,
+    pub trajectory: TrajectoryConfig,
+    pub controller: ControllerConfig,
+    pub bus: BusConfig,
+    pub realtime: RealtimeConfig,
+    pub log: LogConfig,
+}
+
+/// A named set of overrides shipped with the binaries (see `scenario.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScenarioName {
+    /// Gravity scaled to 0.1 (a swing plane ~6 deg from horizontal): where the paper's ordering holds.
+    Paper,
+    /// Full gravity in the swing plane.
+    Upright,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CycleConfig {
+    pub period_ns: u64,
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    pub name: String,
+    pub gravity_mps2: f64,
+    pub link_lengths_m: [f64; 2],
+    pub bodies: Vec<BodyConfig>,
+    pub drives: Vec<DriveJointConfig>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyConfig {
+    pub name: String,
+    pub link: usize,
+    pub mass_kg: f64,
+    pub com_x_m: f64,
+    pub com_z_m: f64,
+    pub inertia_yy_kgm2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveJointConfig {
+    pub role: String,
+    pub reflected_rotor_inertia_kgm2: f64,
+    pub coulomb_friction_nm: f64,
+    pub static_friction_ratio: f64,
+    pub stribeck_velocity_rad_s: f64,
+    pub viscous_friction_nms_per_rad: f64,
+    pub torque_limit_nm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LegConfig {
+    pub name: String,
+    pub joints: [String; JOINTS_PER_LEG],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveConfig {
+    pub gear_ratio: f64,
+    pub encoder_bits: u32,
+    pub encoder_offset_seed: u64,
+    pub torque_resolution_nm: f64,
+    pub watchdog_ms: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    pub substep_ns: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrajectoryKind {
+    QuinticRestToRest,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryConfig {
+    pub kind: TrajectoryKind,
+    pub amplitude_deg: f64,
+    pub move_duration_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    Tdc,
+    StTdc,
+}
+
+impl ControllerKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControllerKind::Tdc => "tdc",
+            ControllerKind::StTdc => "st-tdc",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+    pub lambda_per_s: f64,
+    pub tdc: TdcConfig,
+    pub st_tdc: StTdcConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TdcConfig {
+    pub gain_kgm2: [f64; JOINTS_PER_LEG],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SlidingUnit {
+    Rad,
+    Deg,
+}
+
+impl SlidingUnit {
+    /// c_u of notes/control.md: s = c_u (e_dot + lambda e).
+    pub fn factor(self) -> f64 {
+        match self {
+            SlidingUnit::Rad => 1.0,
+            SlidingUnit::Deg => 180.0 / std::f64::consts::PI,
+        }
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SlidingUnit::Rad => "rad",
+            SlidingUnit::Deg => "deg",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GainLaw {
+    /// m_k = max(sigma, m_{k-1} + L kappa |s| sgn(|s| - delta)).
+    Clamped,
+    /// Eq. (18) as printed: while m <= sigma the gain grows at rate sigma.
+    Literal,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StTdcConfig {
+    pub kappa: [f64; JOINTS_PER_LEG],
+    pub delta: [f64; JOINTS_PER_LEG],
+    pub sigma_kgm2: f64,
+    pub initial_gain_kgm2: f64,
+    pub sliding_unit: SlidingUnit,
+    pub adaptation_filter_hz: f64,
+    pub law: GainLaw,
+    pub gain_ceiling_kgm2: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LostJointReaction {
+    QuickStopOthers,
+    Continue,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    pub service_prefix: String,
+    pub lost_after_missed_cycles: u32,
+    pub on_joint_lost: LostJointReaction,
+    pub lockstep_reply_timeout_ms: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    pub master_priority: u8,
+    pub master_cpu: usize,
+    pub emulator_priority: u8,
+    pub emulator_cpu: usize,
+    pub lock_memory: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    pub dir: String,
+    pub enabled: bool,
+    pub queue_capacity_cycles: usize,
+    pub flush_interval_ms: u32,
+    pub rotate_size_mb: u64,
+    pub rotate_interval_s: u64,
+    pub zstd_level: i32,
+}

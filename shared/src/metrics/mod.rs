@@ -1,0 +1,1 @@
+//! Tracking statistics (the paper's Table 1) computed the same way by `sim` and `inspect`.
