@@ -1,0 +1,180 @@
+//! Semi-implicit Euler at a fixed sub-step with switch-model stick–slip, for one leg.
+//!
+//! M(q) and C q̇ + g are re-evaluated at every sub-step: freezing them over a period acts like negative
+//! damping (notes/control.md). A joint whose velocity crosses zero is locked; each sub-step solves the
+//! coupled system with the locked joints' columns of M replaced by −e_i, which yields the holding
+//! friction of each locked joint together with the others' accelerations; a joint is released when its
+//! holding torque exceeds the static level, and the system is solved again.
+
+use super::{JointFriction, LegDynamics};
+use crate::config::{Config, JOINTS_PER_LEG};
+use nalgebra::{Matrix3, Vector3};
+
+const N: usize = JOINTS_PER_LEG;
+
+/// One joint's physical state: what a joint emulator publishes for its leg-mates' replicas.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JointPhys {
+    pub q_rad: f64,
+    pub qd_rad_s: f64,
+    /// Locked by static friction.
+    pub stuck: bool,
+    /// Direction (±1) the joint was released in; 0 before the first release.
+    pub release_dir: i8,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LegState {
+    pub joints: [JointPhys; N],
+}
+
+impl LegState {
+    /// Every joint at rest at `q_rad`, held by static friction.
+    pub fn at_rest(q_rad: [f64; N]) -> Self {
+        LegState {
+            joints: std::array::from_fn(|j| JointPhys { q_rad: q_rad[j], qd_rad_s: 0.0, stuck: true, release_dir: 0 }),
+        }
+    }
+    pub fn q(&self) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| self.joints[i].q_rad)
+    }
+    pub fn qd(&self) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| self.joints[i].qd_rad_s)
+    }
+}
+
+/// The whole model of one leg: rigid-body dynamics, friction, torque limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LegModel {
+    pub dynamics: LegDynamics,
+    pub friction: [JointFriction; N],
+    pub torque_limit_nm: [f64; N],
+}
+
+impl LegModel {
+    pub fn from_config(cfg: &Config) -> Self {
+        LegModel {
+            dynamics: LegDynamics::from_config(cfg),
+            friction: std::array::from_fn(|j| JointFriction::from_config(&cfg.robot.drives[j])),
+            torque_limit_nm: std::array::from_fn(|j| cfg.robot.drives[j].torque_limit_nm),
+        }
+    }
+
+    /// Smallest effective inertia 1 / (M⁻¹)_ii of joint i at q: what a TDC gain is compared with
+    /// (single-joint stability needs M̄ < 2 J_eff, notes/control.md).
+    pub fn effective_inertia_kgm2(&self, q: &Vector3<f64>, i: usize) -> f64 {
+        match self.dynamics.mass_matrix(q).try_inverse() {
+            Some(inv) => 1.0 / inv[(i, i)],
+            None => f64::NAN,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct LegIntegrator {
+    pub model: LegModel,
+    dt_s: f64,
+    substeps_per_period: u32,
+}
+
+impl LegIntegrator {
+    pub fn new(model: LegModel, substep_ns: u64, period_ns: u64) -> Self {
+        LegIntegrator { model, dt_s: substep_ns as f64 * 1e-9, substeps_per_period: (period_ns / substep_ns) as u32 }
+    }
+
+    pub fn from_config(cfg: &Config) -> Self {
+        LegIntegrator::new(LegModel::from_config(cfg), cfg.model.substep_ns, cfg.cycle.period_ns)
+    }
+
+    pub fn substeps_per_period(&self) -> u32 {
+        self.substeps_per_period
+    }
+
+    pub fn substep_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Advance `substeps` sub-steps with the joint torques `torque_nm` held (already limited by the
+    /// drive; they are applied as given).
+    pub fn step(&self, state: &mut LegState, torque_nm: &[f64; N], substeps: u32) {
+        for _ in 0..substeps {
+            self.substep(state, torque_nm);
+        }
+    }
+
+    /// A joint without static friction has nothing to hold it: it never locks.
+    fn can_stick(&self, i: usize) -> bool {
+        self.model.friction[i].static_nm > 0.0
+    }
+
+    fn substep(&self, state: &mut LegState, torque_nm: &[f64; N]) {
+        let q = state.q();
+        let qd = state.qd();
+        let m = self.model.dynamics.mass_matrix(&q);
+        let bias = self.model.dynamics.bias(&q, &qd);
+        let rhs0 = Vector3::from_fn(|i, _| torque_nm[i] - bias[i]);
+        let mut stuck: [bool; N] = std::array::from_fn(|i| {
+            let j = &state.joints[i];
+            self.can_stick(i) && (j.stuck || (j.qd_rad_s == 0.0 && j.release_dir == 0))
+        });
+        let mut release_dir: [i8; N] = std::array::from_fn(|i| state.joints[i].release_dir);
+        let mut x = Vector3::zeros();
+        // Each pass releases at least one joint or ends; N + 1 passes bound it.
+        for _ in 0..=N {
+            let mut a: Matrix3<f64> = m;
+            let mut b = rhs0;
+            for i in 0..N {
+                if stuck[i] {
+                    a.set_column(i, &Vector3::from_fn(|r, _| if r == i { -1.0 } else { 0.0 }));
+                } else {
+                    b[i] += self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]));
+                }
+            }
+            x = a.lu().solve(&b).unwrap_or_else(|| Vector3::repeat(f64::NAN));
+            // Release the locked joint whose holding torque exceeds its static level by the most.
+            let mut worst: Option<(usize, f64)> = None;
+            for i in 0..N {
+                if stuck[i] {
+                    let excess = x[i].abs() - self.model.friction[i].static_nm;
+                    if excess > 0.0 && worst.is_none_or(|(_, e)| excess > e) {
+                        worst = Some((i, excess));
+                    }
+                }
+            }
+            match worst {
+                Some((i, _)) => {
+                    stuck[i] = false;
+                    // The holding torque x_i opposes the drive, so the joint moves against its sign.
+                    release_dir[i] = if x[i] > 0.0 { -1 } else { 1 };
+                }
+                None => break,
+            }
+        }
+        let dt = self.dt_s;
+        for i in 0..N {
+            let j = &mut state.joints[i];
+            if stuck[i] {
+                j.qd_rad_s = 0.0;
+                j.stuck = true;
+            } else if !self.can_stick(i) {
+                j.qd_rad_s += dt * x[i];
+                j.stuck = false;
+                j.q_rad += dt * j.qd_rad_s;
+            } else {
+                let v_old = j.qd_rad_s;
+                let v_new = v_old + dt * x[i];
+                let dir_before = if v_old != 0.0 { v_old.signum() } else { f64::from(release_dir[i]) };
+                if self.can_stick(i) && (v_new * dir_before < 0.0 || v_new == 0.0) {
+                    // Velocity crossed zero: the switch model locks the joint.
+                    j.qd_rad_s = 0.0;
+                    j.stuck = true;
+                } else {
+                    j.qd_rad_s = v_new;
+                    j.stuck = false;
+                }
+                j.q_rad += dt * j.qd_rad_s;
+            }
+            j.release_dir = release_dir[i];
+        }
+    }
+}
