@@ -1,0 +1,132 @@
+use super::*;
+use crate::config::GainLaw;
+use crate::trajectory::Setpoint;
+
+const L: f64 = 1e-3;
+const LAMBDA: f64 = 24.0;
+
+/// notes/control.md: summing eq. (12) with constant M̄ telescopes the acceleration terms, leaving the
+/// discrete PID τ_k = τ_0 + (M̄/L)[(ė_k − ė_0) + 2λ(e_k − e_0) + λ² L Σ_{j=1..k} e_j] for a fixed
+/// setpoint, i.e. K_D = M̄/L, K_P = 2λM̄/L, K_I = λ²M̄/L — whatever the measurements are.
+#[test]
+fn tdc_with_constant_gain_is_a_discrete_pid() {
+    let m_bar = 0.0185;
+    let mut law = JointLaw::new(Gain::Constant(m_bar), LAMBDA, L, 1.0);
+    let sp = Setpoint { q_rad: 0.01, qd_rad_s: 0.0, qdd_rad_s2: 0.0 };
+    // An arbitrary measurement sequence (a deterministic pseudo-random walk in encoder-sized steps).
+    let mut q = 0.0;
+    let mut x: u64 = 12345;
+    let first = law.step(&sp, q);
+    let (e0, edot0, tau0) = (first.error_rad, first.error_rate_rad_s, first.torque_nm);
+    let mut sum_e = 0.0;
+    for _ in 0..5000 {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        q += ((x >> 33) as f64 / (1u64 << 31) as f64 - 0.45) * 7.67e-5;
+        let out = law.step(&sp, q);
+        sum_e += out.error_rad;
+        let pid = tau0
+            + (m_bar / L) * ((out.error_rate_rad_s - edot0) + 2.0 * LAMBDA * (out.error_rad - e0) + LAMBDA * LAMBDA * L * sum_e);
+        assert!((out.torque_nm - pid).abs() <= 1e-9 * pid.abs().max(1.0), "{} vs {pid}", out.torque_nm);
+    }
+    // Hip gains as printed in the notes: K_D 18.5, K_P 888, K_I 10 656.
+    assert!((m_bar / L - 18.5).abs() < 1e-9);
+    assert!((2.0 * LAMBDA * m_bar / L - 888.0).abs() < 1e-9);
+    assert!((LAMBDA * LAMBDA * m_bar / L - 10_656.0).abs() < 1e-9);
+}
+
+fn params(law: GainLaw, alpha: f64) -> GainParams {
+    GainParams { kappa: 0.2, delta: 0.015, sigma: 5e-5, ceiling: 0.0, law, filter_alpha: alpha, period_s: L }
+}
+
+#[test]
+fn gain_stays_on_its_floor_inside_the_dead_band() {
+    let mut g = AdaptiveGain::new(params(GainLaw::Clamped, 1.0), 5e-5);
+    for _ in 0..1000 {
+        assert_eq!(g.update(0.01), 5e-5);
+        assert_eq!(g.update(-0.01), 5e-5);
+    }
+}
+
+#[test]
+fn gain_rises_above_delta_and_decays_below_at_kappa_abs_s() {
+    let mut g = AdaptiveGain::new(params(GainLaw::Clamped, 1.0), 5e-5);
+    let mut m = 5e-5;
+    for _ in 0..100 {
+        let got = g.update(-2.0);
+        m += L * 0.2 * 2.0;
+        assert!((got - m).abs() < 1e-15);
+    }
+    let high = g.gain();
+    for _ in 0..10 {
+        let got = g.update(0.005);
+        m -= L * 0.2 * 0.005;
+        assert!((got - m).abs() < 1e-15);
+    }
+    assert!(g.gain() < high);
+}
+
+#[test]
+fn literal_law_grows_at_sigma_from_below_the_floor() {
+    let mut g = AdaptiveGain::new(params(GainLaw::Literal, 1.0), 0.0);
+    for k in 1..=10 {
+        // While m ≤ σ, ṁ = σ whatever s is.
+        assert!((g.update(100.0) - k as f64 * L * 5e-5).abs() < 1e-18);
+    }
+}
+
+#[test]
+fn adaptation_filter_is_first_order_low_pass() {
+    let alpha = GainParams::filter_alpha_for(5.0, L);
+    assert!((alpha - (1.0 - (-std::f64::consts::TAU * 5.0 * L).exp())).abs() < 1e-15);
+    let mut g = AdaptiveGain::new(params(GainLaw::Clamped, alpha), 5e-5);
+    let mut m = 5e-5;
+    for n in 1..=400 {
+        g.update(1.0);
+        let s_f: f64 = 1.0 - (1.0 - alpha).powi(n);
+        assert!((g.s_adapt() - s_f).abs() < 1e-12);
+        let sgn = if s_f > 0.015 { 1.0 } else { -1.0 };
+        m = (m + L * 0.2 * s_f * sgn).max(5e-5);
+        assert!((g.gain() - m).abs() < 1e-12, "step {n}");
+    }
+    // A filtered s of 0.01 stays below δ for good; raw, a single 1.0 sample would push the gain up.
+    let mut slow = AdaptiveGain::new(params(GainLaw::Clamped, alpha), 5e-5);
+    slow.update(0.01);
+    assert_eq!(slow.gain(), 5e-5);
+}
+
+#[test]
+fn gain_ceiling_caps_the_gain() {
+    let mut p = params(GainLaw::Clamped, 1.0);
+    p.ceiling = 0.001;
+    let mut g = AdaptiveGain::new(p, 5e-5);
+    for _ in 0..1000 {
+        g.update(50.0);
+    }
+    assert_eq!(g.gain(), 0.001);
+}
+
+#[test]
+fn bank_saturates_quantises_and_reports_non_finite_output() {
+    let cfg = Config::default_config();
+    let mut bank = ControllerBank::new(&cfg, ControllerKind::Tdc);
+    let n = cfg.joint_count();
+    let mut torque = [0.0; MAX_JOINTS];
+    let mut diag = [JointCycle::default(); MAX_JOINTS];
+    bank.step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n]).unwrap();
+    // A huge error saturates at the drive limit.
+    let far = [-400_000; MAX_JOINTS];
+    bank.step(1, &far[..n], &mut torque[..n], &mut diag[..n]).unwrap();
+    assert_eq!(torque[0], 40.0);
+    assert_eq!(torque[2], 20.0);
+    let res = cfg.drive.torque_resolution_nm;
+    for t in &torque[..n] {
+        assert!(((t / res).round() * res - t).abs() < 1e-15);
+    }
+    // A non-finite gain is a fault naming the joint; its torque is 0.
+    let mut bad = cfg.clone();
+    bad.controller.st_tdc.initial_gain_kgm2 = f64::INFINITY;
+    let mut bank = ControllerBank::new(&bad, ControllerKind::StTdc);
+    let err = bank.step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n]).unwrap_err();
+    assert_eq!(err.joint, 0);
+    assert_eq!(torque[0], 0.0);
+}
