@@ -4,6 +4,7 @@ mod inspect;
 mod launch;
 mod logger;
 mod master;
+mod plot;
 mod sim;
 
 use clap::{Parser, Subcommand};

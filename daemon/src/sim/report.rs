@@ -116,6 +116,7 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
             md.push_str(&markdown_table(&cfg, &rows));
         }
     }
+    md.push_str(include_str!("report_conclusions.md"));
     md.push_str(&super::report_figures::figures(base, dir)?);
     let path = dir.join("reproduction.md");
     std::fs::write(&path, md).map_err(|e| format!("writing {}: {e}", path.display()))?;
@@ -141,7 +142,7 @@ fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
     let _ = writeln!(s, " M̄ at 0.5 s (r_hip / r_knee / r_ankle) | diverged |");
     let _ = writeln!(s, "|---|{}---|---|", "---|".repeat(names.len()));
     for (label, pairs) in [("paper ST-TDC", PAPER_ST_TDC), ("paper TDC", PAPER_TDC)] {
-        let _ = write!(s, "| {label} (cCub, right leg) |");
+        let _ = write!(s, "| {label} (cCub; right leg, repeated for the left) |");
         for i in 0..names.len() {
             let (a, b) = pairs[i % 3];
             let _ = write!(s, " {a:.3} ({b:.3}) |");
