@@ -19,11 +19,18 @@ const COLORS: [RGBColor; 6] = [
 ];
 
 /// Draw stacked panels sharing the x axis; each panel has its own y label and series.
-pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[(&str, Vec<Series<'_>>)]) -> Result<(), String> {
+pub fn panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    panels: &[(&str, Vec<Series<'_>>)],
+) -> Result<(), String> {
     let height = 260 * panels.len() as u32 + 40;
     let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root.titled(title, ("sans-serif", 22)).map_err(|e| e.to_string())?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| e.to_string())?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, (y_label, series)) in areas.iter().zip(panels) {
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -61,10 +68,15 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[(&str, Vec<Seri
         for (i, s) in series.iter().enumerate() {
             let color = COLORS[i % COLORS.len()];
             chart
-                .draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.1.is_finite()), color.stroke_width(1)))
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied().filter(|p| p.1.is_finite()),
+                    color.stroke_width(1),
+                ))
                 .map_err(|e| e.to_string())?
                 .label(s.name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -74,7 +86,8 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[(&str, Vec<Seri
             .draw()
             .map_err(|e| e.to_string())?;
     }
-    root.present().map_err(|e| format!("writing {}: {e}", path.display()))
+    root.present()
+        .map_err(|e| format!("writing {}: {e}", path.display()))
 }
 
 /// Keep at most `max` points by taking every n-th, so a 90 s trace draws quickly.

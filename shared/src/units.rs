@@ -25,5 +25,8 @@ pub fn increments_to_torque(increments: i32, resolution_nm: f64) -> f64 {
 
 /// What the drive applies for a commanded torque: quantised to the bus resolution.
 pub fn quantize_torque_nm(torque_nm: f64, resolution_nm: f64) -> f64 {
-    increments_to_torque(torque_to_increments(torque_nm, resolution_nm), resolution_nm)
+    increments_to_torque(
+        torque_to_increments(torque_nm, resolution_nm),
+        resolution_nm,
+    )
 }

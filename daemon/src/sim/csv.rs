@@ -18,13 +18,28 @@ impl TraceRow {
     pub fn from_record(r: &CycleRecord) -> TraceRow {
         let mut joints = [[0.0; 6]; MAX_JOINTS];
         for (dst, j) in joints.iter_mut().zip(r.joints()) {
-            *dst = [j.q_des_rad, j.q_meas_rad, j.error_rad, j.torque_cmd_nm, j.gain_kgm2, j.sliding];
+            *dst = [
+                j.q_des_rad,
+                j.q_meas_rad,
+                j.error_rad,
+                j.torque_cmd_nm,
+                j.gain_kgm2,
+                j.sliding,
+            ];
         }
-        TraceRow { cycle: r.cycle, joints, n: r.joint_count }
+        TraceRow {
+            cycle: r.cycle,
+            joints,
+            n: r.joint_count,
+        }
     }
 }
 
-pub fn write(path: &Path, cfg: &Config, results: &[(SimOutcome, Vec<TraceRow>)]) -> std::io::Result<()> {
+pub fn write(
+    path: &Path,
+    cfg: &Config,
+    results: &[(SimOutcome, Vec<TraceRow>)],
+) -> std::io::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     write!(w, "controller,cycle,t_s")?;
     for name in cfg.joint_names() {
@@ -36,7 +51,13 @@ pub fn write(path: &Path, cfg: &Config, results: &[(SimOutcome, Vec<TraceRow>)])
     let period_s = cfg.period_s();
     for (outcome, rows) in results {
         for row in rows {
-            write!(w, "{},{},{:.6}", outcome.kind.as_str(), row.cycle, row.cycle as f64 * period_s)?;
+            write!(
+                w,
+                "{},{},{:.6}",
+                outcome.kind.as_str(),
+                row.cycle,
+                row.cycle as f64 * period_s
+            )?;
             for j in &row.joints[..row.n as usize] {
                 for v in j {
                     write!(w, ",{v:e}")?;

@@ -41,7 +41,10 @@ pub struct DivergenceCheck {
 
 impl Default for DivergenceCheck {
     fn default() -> Self {
-        DivergenceCheck { error_bound_rad: 10f64.to_radians(), gain_bound_factor: 2.0 }
+        DivergenceCheck {
+            error_bound_rad: 10f64.to_radians(),
+            gain_bound_factor: 2.0,
+        }
     }
 }
 
@@ -63,24 +66,49 @@ impl Divergence {
 }
 
 impl DivergenceCheck {
-    pub fn check(&self, cfg: &Config, k: u64, legs: &[LegState], joints: &[JointCycle], model: &LegModel) -> Option<Divergence> {
+    pub fn check(
+        &self,
+        cfg: &Config,
+        k: u64,
+        legs: &[LegState],
+        joints: &[JointCycle],
+        model: &LegModel,
+    ) -> Option<Divergence> {
         let t = k as f64 * cfg.period_s();
-        let make = |j: usize, reason, value, bound| Divergence { time_s: t, cycle: k, joint: joint_name(cfg, j), reason, value, bound };
+        let make = |j: usize, reason, value, bound| Divergence {
+            time_s: t,
+            cycle: k,
+            joint: joint_name(cfg, j),
+            reason,
+            value,
+            bound,
+        };
         for (li, leg) in legs.iter().enumerate() {
             for (i, p) in leg.joints.iter().enumerate() {
                 if !p.q_rad.is_finite() || !p.qd_rad_s.is_finite() {
-                    return Some(make(li * JOINTS_PER_LEG + i, "non-finite-state", p.q_rad, f64::INFINITY));
+                    return Some(make(
+                        li * JOINTS_PER_LEG + i,
+                        "non-finite-state",
+                        p.q_rad,
+                        f64::INFINITY,
+                    ));
                 }
             }
         }
         for (j, d) in joints.iter().enumerate() {
             if d.error_rad.abs() > self.error_bound_rad {
-                return Some(make(j, "error-past-bound", rad_to_deg(d.error_rad), rad_to_deg(self.error_bound_rad)));
+                return Some(make(
+                    j,
+                    "error-past-bound",
+                    rad_to_deg(d.error_rad),
+                    rad_to_deg(self.error_bound_rad),
+                ));
             }
             // Only a gain comparable with the inertia can cross the bound: skip the 3×3 inverse otherwise.
             if d.gain_kgm2 > 0.01 {
                 let leg = &legs[j / JOINTS_PER_LEG];
-                let bound = self.gain_bound_factor * model.effective_inertia_kgm2(&leg.q(), j % JOINTS_PER_LEG);
+                let bound = self.gain_bound_factor
+                    * model.effective_inertia_kgm2(&leg.q(), j % JOINTS_PER_LEG);
                 if d.gain_kgm2 > bound {
                     return Some(make(j, "gain-past-stability-bound", d.gain_kgm2, bound));
                 }

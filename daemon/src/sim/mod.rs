@@ -120,7 +120,11 @@ pub fn reading(cfg: &Config) -> String {
         GainLaw::Clamped => "clamped",
         GainLaw::Literal => "literal",
     };
-    format!("s in {}/s, {filter}, gain law {law}, m0 = {}", st.sliding_unit.as_str(), st.initial_gain_kgm2)
+    format!(
+        "s in {}/s, {filter}, gain law {law}, m0 = {}",
+        st.sliding_unit.as_str(),
+        st.initial_gain_kgm2
+    )
 }
 
 pub fn main(args: Args) -> Result<(), String> {
@@ -150,7 +154,10 @@ pub fn main(args: Args) -> Result<(), String> {
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("sim thread")).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("sim thread"))
+            .collect()
     });
     let wall_s = started.elapsed().as_secs_f64();
     if let Some(path) = &args.csv {
@@ -158,9 +165,15 @@ pub fn main(args: Args) -> Result<(), String> {
     }
     let outcomes: Vec<&SimOutcome> = results.iter().map(|(o, _)| o).collect();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report::json(&cfg, &outcomes, wall_s)).expect("json"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report::json(&cfg, &outcomes, wall_s)).expect("json")
+        );
     } else {
         print!("{}", report::text(&cfg, &outcomes, wall_s));
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;

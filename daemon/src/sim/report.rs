@@ -36,7 +36,10 @@ pub fn text(cfg: &Config, outcomes: &[&SimOutcome], wall_s: f64) -> String {
         match &o.divergence {
             Some(d) => {
                 let _ = writeln!(s, "{}: {d}", title(o.kind));
-                let _ = writeln!(s, "  (no table: the run diverged; statistics up to that point are not results)");
+                let _ = writeln!(
+                    s,
+                    "  (no table: the run diverged; statistics up to that point are not results)"
+                );
             }
             None => s.push_str(&o.table.render(title(o.kind))),
         }
@@ -91,7 +94,11 @@ pub fn json(cfg: &Config, outcomes: &[&SimOutcome], wall_s: f64) -> Value {
 
 /// The three readings of s the study compares.
 fn readings() -> [(&'static str, SlidingUnit, f64); 3] {
-    [("rad/s", SlidingUnit::Rad, 0.0), ("deg/s raw", SlidingUnit::Deg, 0.0), ("deg/s, 5 Hz adaptation filter", SlidingUnit::Deg, 5.0)]
+    [
+        ("rad/s", SlidingUnit::Rad, 0.0),
+        ("deg/s raw", SlidingUnit::Deg, 0.0),
+        ("deg/s, 5 Hz adaptation filter", SlidingUnit::Deg, 5.0),
+    ]
 }
 
 pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
@@ -103,7 +110,11 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
         for duration in [24.0, 90.0] {
             let mut cfg = base.clone().with_scenario(scenario);
             cfg.cycle.duration_s = duration;
-            let _ = writeln!(md, "\n## Scenario `{}`, {duration} s\n", cfg.scenario().as_str());
+            let _ = writeln!(
+                md,
+                "\n## Scenario `{}`, {duration} s\n",
+                cfg.scenario().as_str()
+            );
             let _ = writeln!(md, "{}.\n", cfg.scenario().description);
             let tdc = simulate(&cfg, ControllerKind::Tdc, &check, &mut |_| {});
             let mut rows = vec![("TDC".to_string(), tdc)];
@@ -111,7 +122,10 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
                 let mut c = cfg.clone();
                 c.controller.st_tdc.sliding_unit = unit;
                 c.controller.st_tdc.adaptation_filter_hz = filter;
-                rows.push((format!("ST-TDC, s in {label}"), simulate(&c, ControllerKind::StTdc, &check, &mut |_| {})));
+                rows.push((
+                    format!("ST-TDC, s in {label}"),
+                    simulate(&c, ControllerKind::StTdc, &check, &mut |_| {}),
+                ));
             }
             md.push_str(&markdown_table(&cfg, &rows));
         }
@@ -124,7 +138,11 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-fn fmt_or_div(o: &SimOutcome, f: impl Fn(&rtmaster_shared::metrics::JointTracking) -> String, legs: usize) -> Vec<String> {
+fn fmt_or_div(
+    o: &SimOutcome,
+    f: impl Fn(&rtmaster_shared::metrics::JointTracking) -> String,
+    legs: usize,
+) -> Vec<String> {
     match &o.divergence {
         Some(_) => vec!["diverged".to_string(); 3 * legs],
         None => o.table.joints.iter().map(f).collect(),
@@ -134,7 +152,10 @@ fn fmt_or_div(o: &SimOutcome, f: impl Fn(&rtmaster_shared::metrics::JointTrackin
 fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
     let names: Vec<&str> = cfg.joint_names().collect();
     let mut s = String::new();
-    let _ = writeln!(s, "RMS tracking error, 10⁻³ deg, t ≥ 0.5 s (in brackets t < 0.5 s), encoder-measured:\n");
+    let _ = writeln!(
+        s,
+        "RMS tracking error, 10⁻³ deg, t ≥ 0.5 s (in brackets t < 0.5 s), encoder-measured:\n"
+    );
     let _ = write!(s, "| controller |");
     for n in &names {
         let _ = write!(s, " {n} |");
@@ -151,23 +172,50 @@ fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
     }
     let legs = cfg.legs.len();
     for (label, o) in rows {
-        let cells = fmt_or_div(o, |j| format!("{:.3} ({:.3})", j.rms_error_mdeg, j.rms_error_transient_mdeg), legs);
+        let cells = fmt_or_div(
+            o,
+            |j| {
+                format!(
+                    "{:.3} ({:.3})",
+                    j.rms_error_mdeg, j.rms_error_transient_mdeg
+                )
+            },
+            legs,
+        );
         let _ = write!(s, "| {label} |");
         for c in cells {
             let _ = write!(s, " {c} |");
         }
         let gains = if o.divergence.is_none() {
-            o.table.joints.iter().take(3).map(|j| format!("{:.4}", j.gain_at_0_5_s_kgm2)).collect::<Vec<_>>().join(" / ")
+            o.table
+                .joints
+                .iter()
+                .take(3)
+                .map(|j| format!("{:.4}", j.gain_at_0_5_s_kgm2))
+                .collect::<Vec<_>>()
+                .join(" / ")
         } else {
             "—".into()
         };
-        let div = o.divergence.as_ref().map_or("no".to_string(), |d| format!("{d}"));
+        let div = o
+            .divergence
+            .as_ref()
+            .map_or("no".to_string(), |d| format!("{d}"));
         let _ = writeln!(s, " {gains} | {div} |");
     }
     // The verdict on the paper's claims, computed, not written by hand.
-    if let (Some((_, tdc)), Some((_, st))) = (rows.first(), rows.last()) {
-        if tdc.divergence.is_none() && st.divergence.is_none() {
-            let better = tdc.table.joints.iter().zip(&st.table.joints).filter(|(t, s)| s.rms_error_mdeg < t.rms_error_mdeg).count();
+    if let (Some((_, tdc)), Some((_, st))) = (rows.first(), rows.last())
+        && tdc.divergence.is_none()
+        && st.divergence.is_none()
+    {
+        {
+            let better = tdc
+                .table
+                .joints
+                .iter()
+                .zip(&st.table.joints)
+                .filter(|(t, s)| s.rms_error_mdeg < t.rms_error_mdeg)
+                .count();
             let worse_early = tdc
                 .table
                 .joints
@@ -175,7 +223,14 @@ fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
                 .zip(&st.table.joints)
                 .filter(|(t, s)| s.rms_error_transient_mdeg > t.rms_error_transient_mdeg)
                 .count();
-            let ratio: Vec<String> = tdc.table.joints.iter().zip(&st.table.joints).take(3).map(|(t, s)| format!("{:.2}", t.rms_error_mdeg / s.rms_error_mdeg)).collect();
+            let ratio: Vec<String> = tdc
+                .table
+                .joints
+                .iter()
+                .zip(&st.table.joints)
+                .take(3)
+                .map(|(t, s)| format!("{:.2}", t.rms_error_mdeg / s.rms_error_mdeg))
+                .collect();
             let _ = writeln!(
                 s,
                 "\nWith the filtered reading: ST-TDC beats TDC after 0.5 s on {better} of {n} joints (TDC/ST-TDC ratio, right leg: {}; paper: 2.79 / 1.37 / 2.55) and is worse during 0–0.5 s on {worse_early} of {n} (paper: worse on all).",

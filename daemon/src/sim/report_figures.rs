@@ -34,7 +34,11 @@ fn trace(cfg: &Config, kind: ControllerKind) -> Trace {
 const ROLES: [&str; JOINTS_PER_LEG] = ["joint 1 (hip)", "joint 2 (knee)", "joint 3 (ankle)"];
 
 fn window(points: &[(f64, f64)], t0: f64, t1: f64) -> Vec<(f64, f64)> {
-    points.iter().copied().filter(|p| p.0 >= t0 && p.0 <= t1).collect()
+    points
+        .iter()
+        .copied()
+        .filter(|p| p.0 >= t0 && p.0 <= t1)
+        .collect()
 }
 
 pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
@@ -43,48 +47,152 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
     let st = trace(&cfg, ControllerKind::StTdc);
     let tdc = trace(&cfg, ControllerKind::Tdc);
     let max = 6000;
-    let mut md = String::from("\n## Figures (scenario `paper`, 24 s, right leg, default reading)\n\n");
+    let mut md =
+        String::from("\n## Figures (scenario `paper`, 24 s, right leg, default reading)\n\n");
 
     // Fig. 5: the ST-TDC gains.
     let g: Vec<Vec<(f64, f64)>> = st.gain.iter().map(|p| decimate(p, max)).collect();
-    let fig5 = [("M̄ [kg m²]", (0..3).map(|i| Series { name: ROLES[i], points: &g[i] }).collect())];
-    panels(&dir.join("fig5_gains.png"), "ST-TDC gains M̄ (cf. paper Fig. 5)", "t [s]", &fig5)?;
+    let fig5 = [(
+        "M̄ [kg m²]",
+        (0..3)
+            .map(|i| Series {
+                name: ROLES[i],
+                points: &g[i],
+            })
+            .collect(),
+    )];
+    panels(
+        &dir.join("fig5_gains.png"),
+        "ST-TDC gains M̄ (cf. paper Fig. 5)",
+        "t [s]",
+        &fig5,
+    )?;
     md.push_str("![ST-TDC gains](fig5_gains.png)\n\nFig. 5 counterpart: the self-tuned gains.\n\n");
 
     // Fig. 6: transient 0–0.5 s of joint 1: M̄, error, torque, both controllers.
     let w = |p: &[(f64, f64)]| window(p, 0.0, 0.5);
-    let (sg, tg, se, te, stq, ttq) = (w(&st.gain[0]), w(&tdc.gain[0]), w(&st.error_mdeg[0]), w(&tdc.error_mdeg[0]), w(&st.torque[0]), w(&tdc.torque[0]));
+    let (sg, tg, se, te, stq, ttq) = (
+        w(&st.gain[0]),
+        w(&tdc.gain[0]),
+        w(&st.error_mdeg[0]),
+        w(&tdc.error_mdeg[0]),
+        w(&st.torque[0]),
+        w(&tdc.torque[0]),
+    );
     let fig6 = [
-        ("M̄ [kg m²]", vec![Series { name: "ST-TDC", points: &sg }, Series { name: "TDC", points: &tg }]),
-        ("e [1e-3 deg]", vec![Series { name: "ST-TDC", points: &se }, Series { name: "TDC", points: &te }]),
-        ("τ [N m]", vec![Series { name: "ST-TDC", points: &stq }, Series { name: "TDC", points: &ttq }]),
+        (
+            "M̄ [kg m²]",
+            vec![
+                Series {
+                    name: "ST-TDC",
+                    points: &sg,
+                },
+                Series {
+                    name: "TDC",
+                    points: &tg,
+                },
+            ],
+        ),
+        (
+            "e [1e-3 deg]",
+            vec![
+                Series {
+                    name: "ST-TDC",
+                    points: &se,
+                },
+                Series {
+                    name: "TDC",
+                    points: &te,
+                },
+            ],
+        ),
+        (
+            "τ [N m]",
+            vec![
+                Series {
+                    name: "ST-TDC",
+                    points: &stq,
+                },
+                Series {
+                    name: "TDC",
+                    points: &ttq,
+                },
+            ],
+        ),
     ];
-    panels(&dir.join("fig6_transient.png"), "Transient t = 0–0.5 s, joint 1 (cf. paper Fig. 6)", "t [s]", &fig6)?;
+    panels(
+        &dir.join("fig6_transient.png"),
+        "Transient t = 0–0.5 s, joint 1 (cf. paper Fig. 6)",
+        "t [s]",
+        &fig6,
+    )?;
     md.push_str("![transient](fig6_transient.png)\n\nFig. 6 counterpart: gain, error and torque of joint 1 during the first 0.5 s.\n\n");
 
     // Fig. 7: the sliding variables of ST-TDC.
     let s: Vec<Vec<(f64, f64)>> = st.sliding.iter().map(|p| decimate(p, max)).collect();
     let unit = cfg.controller.st_tdc.sliding_unit.as_str();
     let label = format!("s [{unit}/s]");
-    let fig7 = [(label.as_str(), (0..3).map(|i| Series { name: ROLES[i], points: &s[i] }).collect())];
-    panels(&dir.join("fig7_sliding.png"), "ST-TDC sliding variables (cf. paper Fig. 7)", "t [s]", &fig7)?;
+    let fig7 = [(
+        label.as_str(),
+        (0..3)
+            .map(|i| Series {
+                name: ROLES[i],
+                points: &s[i],
+            })
+            .collect(),
+    )];
+    panels(
+        &dir.join("fig7_sliding.png"),
+        "ST-TDC sliding variables (cf. paper Fig. 7)",
+        "t [s]",
+        &fig7,
+    )?;
     md.push_str("![sliding variables](fig7_sliding.png)\n\nFig. 7 counterpart: s of each joint under ST-TDC.\n\n");
 
     // Fig. 8: errors and torques of both controllers, per joint.
     let mut data: Vec<[Vec<(f64, f64)>; 2]> = Vec::new();
     for i in 0..3 {
-        data.push([decimate(&st.error_mdeg[i], max), decimate(&tdc.error_mdeg[i], max)]);
+        data.push([
+            decimate(&st.error_mdeg[i], max),
+            decimate(&tdc.error_mdeg[i], max),
+        ]);
     }
     for i in 0..3 {
         data.push([decimate(&st.torque[i], max), decimate(&tdc.torque[i], max)]);
     }
-    let labels = ["e₁ [1e-3 deg]", "e₂ [1e-3 deg]", "e₃ [1e-3 deg]", "τ₁ [N m]", "τ₂ [N m]", "τ₃ [N m]"];
+    let labels = [
+        "e₁ [1e-3 deg]",
+        "e₂ [1e-3 deg]",
+        "e₃ [1e-3 deg]",
+        "τ₁ [N m]",
+        "τ₂ [N m]",
+        "τ₃ [N m]",
+    ];
     let fig8: Vec<(&str, Vec<Series>)> = data
         .iter()
         .zip(labels)
-        .map(|(d, l)| (l, vec![Series { name: "ST-TDC", points: &d[0] }, Series { name: "TDC", points: &d[1] }]))
+        .map(|(d, l)| {
+            (
+                l,
+                vec![
+                    Series {
+                        name: "ST-TDC",
+                        points: &d[0],
+                    },
+                    Series {
+                        name: "TDC",
+                        points: &d[1],
+                    },
+                ],
+            )
+        })
         .collect();
-    panels(&dir.join("fig8_errors_torques.png"), "Tracking errors and torques (cf. paper Fig. 8)", "t [s]", &fig8)?;
+    panels(
+        &dir.join("fig8_errors_torques.png"),
+        "Tracking errors and torques (cf. paper Fig. 8)",
+        "t [s]",
+        &fig8,
+    )?;
     md.push_str("![errors and torques](fig8_errors_torques.png)\n\nFig. 8 counterpart: tracking errors and control inputs, both controllers.\n");
     Ok(md)
 }

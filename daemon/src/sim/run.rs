@@ -25,7 +25,12 @@ pub struct SimOutcome {
 }
 
 /// Run `cfg.cycle_count()` cycles with controller `kind`, handing every cycle's record to `sink`.
-pub fn simulate(cfg: &Config, kind: ControllerKind, check: &DivergenceCheck, sink: &mut dyn FnMut(&CycleRecord)) -> SimOutcome {
+pub fn simulate(
+    cfg: &Config,
+    kind: ControllerKind,
+    check: &DivergenceCheck,
+    sink: &mut dyn FnMut(&CycleRecord),
+) -> SimOutcome {
     let n = cfg.joint_count();
     let legs = cfg.legs.len();
     let integrator = LegIntegrator::from_config(cfg);
@@ -71,11 +76,17 @@ pub fn simulate(cfg: &Config, kind: ControllerKind, check: &DivergenceCheck, sin
             break;
         }
         for (leg, state) in states.iter_mut().enumerate() {
-            let t: [f64; JOINTS_PER_LEG] = std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
+            let t: [f64; JOINTS_PER_LEG] =
+                std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
             integrator.step(state, &t, substeps);
         }
         k += 1;
     }
     let names: Vec<&str> = cfg.joint_names().collect();
-    SimOutcome { kind, table: acc.finish(&names), divergence, cycles_run: k.min(total) }
+    SimOutcome {
+        kind,
+        table: acc.finish(&names),
+        divergence,
+        cycles_run: k.min(total),
+    }
 }

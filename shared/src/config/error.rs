@@ -7,9 +7,20 @@ pub enum ConfigError {
     /// The file could not be read.
     Io { file: String, message: String },
     /// TOML syntax, an unknown key or a wrong type (as reported by the parser, with line and column).
-    Parse { file: String, line: usize, column: usize, message: String, line_text: String },
+    Parse {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+        line_text: String,
+    },
     /// A value of the right type outside its allowed range, or inconsistent with another key.
-    Invalid { file: String, key: String, value: String, reason: String },
+    Invalid {
+        file: String,
+        key: String,
+        value: String,
+        reason: String,
+    },
 }
 
 impl ConfigError {
@@ -18,7 +29,10 @@ impl ConfigError {
             Some(span) => {
                 let before = &text[..span.start.min(text.len())];
                 let line = before.matches('\n').count() + 1;
-                let column = before.rfind('\n').map_or(before.len(), |p| before.len() - p - 1) + 1;
+                let column = before
+                    .rfind('\n')
+                    .map_or(before.len(), |p| before.len() - p - 1)
+                    + 1;
                 let line_text = text.lines().nth(line - 1).unwrap_or("").trim().to_string();
                 (line, column, line_text)
             }
@@ -33,7 +47,12 @@ impl ConfigError {
         }
     }
 
-    pub(crate) fn invalid(file: &str, key: &str, value: impl fmt::Display, reason: &str) -> ConfigError {
+    pub(crate) fn invalid(
+        file: &str,
+        key: &str,
+        value: impl fmt::Display,
+        reason: &str,
+    ) -> ConfigError {
         ConfigError::Invalid {
             file: file.to_string(),
             key: key.to_string(),
@@ -47,14 +66,25 @@ impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             ConfigError::Io { file, message } => write!(f, "config {file}: cannot read: {message}"),
-            ConfigError::Parse { file, line, column, message, line_text } => {
+            ConfigError::Parse {
+                file,
+                line,
+                column,
+                message,
+                line_text,
+            } => {
                 write!(f, "config {file}:{line}:{column}: {message}")?;
                 if !line_text.is_empty() {
                     write!(f, " (in `{line_text}`)")?;
                 }
                 Ok(())
             }
-            ConfigError::Invalid { file, key, value, reason } => {
+            ConfigError::Invalid {
+                file,
+                key,
+                value,
+                reason,
+            } => {
                 write!(f, "config {file}: key `{key}` = {value}: {reason}")
             }
         }

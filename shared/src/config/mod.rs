@@ -21,7 +21,8 @@ impl Config {
     /// The built-in default configuration (validated; panics only if the shipped file is broken,
     /// which a unit test rules out).
     pub fn default_config() -> Config {
-        Config::from_toml_str(DEFAULT_TOML, DEFAULT_SOURCE).expect("embedded default config is valid")
+        Config::from_toml_str(DEFAULT_TOML, DEFAULT_SOURCE)
+            .expect("embedded default config is valid")
     }
 
     /// Parse and validate TOML text; `source` names the file in error messages.
@@ -89,14 +90,17 @@ impl Config {
 
     /// All joint names in bus order (leg by leg, hip first).
     pub fn joint_names(&self) -> impl Iterator<Item = &str> {
-        self.legs.iter().flat_map(|l| l.joints.iter().map(String::as_str))
+        self.legs
+            .iter()
+            .flat_map(|l| l.joints.iter().map(String::as_str))
     }
 
     /// (leg index, index in leg) of a joint name.
     pub fn find_joint(&self, name: &str) -> Option<(usize, usize)> {
-        self.legs.iter().enumerate().find_map(|(li, leg)| {
-            leg.joints.iter().position(|j| j == name).map(|ji| (li, ji))
-        })
+        self.legs
+            .iter()
+            .enumerate()
+            .find_map(|(li, leg)| leg.joints.iter().position(|j| j == name).map(|ji| (li, ji)))
     }
 
     /// Apply a scenario chosen on the command line.

@@ -10,7 +10,14 @@ fn default_parses_and_has_two_legs_of_three_pitch_joints() {
     let names: Vec<_> = c.joint_names().collect();
     assert_eq!(
         names,
-        ["r_hip_pitch", "r_knee_pitch", "r_ankle_pitch", "l_hip_pitch", "l_knee_pitch", "l_ankle_pitch"]
+        [
+            "r_hip_pitch",
+            "r_knee_pitch",
+            "r_ankle_pitch",
+            "l_hip_pitch",
+            "l_knee_pitch",
+            "l_ankle_pitch"
+        ]
     );
     assert_eq!(c.cycle.period_ns, 1_000_000);
     assert_eq!(c.controller.kind, ControllerKind::StTdc);
@@ -35,7 +42,8 @@ fn upright_scenario_has_full_gravity() {
 
 #[test]
 fn unknown_key_is_named_with_file_and_line() {
-    let e = with(|t| t.replace("lambda_per_s = 24.0", "lambda_per_s = 24.0\nlamda = 3")).unwrap_err();
+    let e =
+        with(|t| t.replace("lambda_per_s = 24.0", "lambda_per_s = 24.0\nlamda = 3")).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, ConfigError::Parse { .. }), "{msg}");
     assert!(msg.contains("test.toml:"), "{msg}");
@@ -48,7 +56,10 @@ fn wrong_type_is_named() {
     let msg = e.to_string();
     assert!(matches!(e, ConfigError::Parse { .. }), "{msg}");
     assert!(msg.contains("test.toml:"), "{msg}");
-    assert!(msg.contains("period_ns") || msg.contains("integer"), "{msg}");
+    assert!(
+        msg.contains("period_ns") || msg.contains("integer"),
+        "{msg}"
+    );
 }
 
 #[test]

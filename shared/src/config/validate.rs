@@ -5,23 +5,50 @@ use super::{Config, ConfigError, JOINTS_PER_LEG, MAX_LEGS};
 type Check = Result<(), ConfigError>;
 
 fn positive(file: &str, key: &str, v: f64) -> Check {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ConfigError::invalid(file, key, v, "must be a finite number > 0")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            file,
+            key,
+            v,
+            "must be a finite number > 0",
+        ))
+    }
 }
 
 fn non_negative(file: &str, key: &str, v: f64) -> Check {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(ConfigError::invalid(file, key, v, "must be a finite number >= 0")) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            file,
+            key,
+            v,
+            "must be a finite number >= 0",
+        ))
+    }
 }
 
 fn in_range(file: &str, key: &str, v: f64, lo: f64, hi: f64) -> Check {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(ConfigError::invalid(file, key, v, &format!("must lie in [{lo}, {hi}]")))
+        Err(ConfigError::invalid(
+            file,
+            key,
+            v,
+            &format!("must lie in [{lo}, {hi}]"),
+        ))
     }
 }
 
 fn finite(file: &str, key: &str, v: f64) -> Check {
-    if v.is_finite() { Ok(()) } else { Err(ConfigError::invalid(file, key, v, "must be finite")) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(file, key, v, "must be finite"))
+    }
 }
 
 impl Config {
@@ -31,27 +58,52 @@ impl Config {
         // [cycle]
         let p = self.cycle.period_ns;
         if !(50_000..=100_000_000).contains(&p) {
-            return Err(ConfigError::invalid(f, "cycle.period_ns", p, "must lie in [50000, 100000000] (20 kHz .. 10 Hz)"));
+            return Err(ConfigError::invalid(
+                f,
+                "cycle.period_ns",
+                p,
+                "must lie in [50000, 100000000] (20 kHz .. 10 Hz)",
+            ));
         }
         positive(f, "cycle.duration_s", self.cycle.duration_s)?;
         if self.cycle.duration_s > 7.0 * 24.0 * 3600.0 {
-            return Err(ConfigError::invalid(f, "cycle.duration_s", self.cycle.duration_s, "must be at most one week"));
+            return Err(ConfigError::invalid(
+                f,
+                "cycle.duration_s",
+                self.cycle.duration_s,
+                "must be at most one week",
+            ));
         }
         // [robot]
         if self.robot.name.trim().is_empty() {
-            return Err(ConfigError::invalid(f, "robot.name", "\"\"", "must not be empty"));
+            return Err(ConfigError::invalid(
+                f,
+                "robot.name",
+                "\"\"",
+                "must not be empty",
+            ));
         }
         non_negative(f, "robot.gravity_mps2", self.robot.gravity_mps2)?;
         for (i, l) in self.robot.link_lengths_m.iter().enumerate() {
             positive(f, &format!("robot.link_lengths_m[{i}]"), *l)?;
         }
         if self.robot.bodies.is_empty() {
-            return Err(ConfigError::invalid(f, "robot.bodies", "[]", "at least one body is needed"));
+            return Err(ConfigError::invalid(
+                f,
+                "robot.bodies",
+                "[]",
+                "at least one body is needed",
+            ));
         }
         for (i, b) in self.robot.bodies.iter().enumerate() {
             let k = |s: &str| format!("robot.bodies[{i}].{s}");
             if b.link >= JOINTS_PER_LEG {
-                return Err(ConfigError::invalid(f, &k("link"), b.link, "must be 0 (thigh), 1 (shank) or 2 (foot)"));
+                return Err(ConfigError::invalid(
+                    f,
+                    &k("link"),
+                    b.link,
+                    "must be 0 (thigh), 1 (shank) or 2 (foot)",
+                ));
             }
             positive(f, &k("mass_kg"), b.mass_kg)?;
             finite(f, &k("com_x_m"), b.com_x_m)?;
@@ -68,29 +120,71 @@ impl Config {
         }
         for (i, d) in self.robot.drives.iter().enumerate() {
             let k = |s: &str| format!("robot.drives[{i}].{s}");
-            non_negative(f, &k("reflected_rotor_inertia_kgm2"), d.reflected_rotor_inertia_kgm2)?;
+            non_negative(
+                f,
+                &k("reflected_rotor_inertia_kgm2"),
+                d.reflected_rotor_inertia_kgm2,
+            )?;
             non_negative(f, &k("coulomb_friction_nm"), d.coulomb_friction_nm)?;
-            in_range(f, &k("static_friction_ratio"), d.static_friction_ratio, 1.0, 10.0)?;
+            in_range(
+                f,
+                &k("static_friction_ratio"),
+                d.static_friction_ratio,
+                1.0,
+                10.0,
+            )?;
             positive(f, &k("stribeck_velocity_rad_s"), d.stribeck_velocity_rad_s)?;
-            non_negative(f, &k("viscous_friction_nms_per_rad"), d.viscous_friction_nms_per_rad)?;
+            non_negative(
+                f,
+                &k("viscous_friction_nms_per_rad"),
+                d.viscous_friction_nms_per_rad,
+            )?;
             positive(f, &k("torque_limit_nm"), d.torque_limit_nm)?;
         }
         // [[legs]]
         if self.legs.is_empty() || self.legs.len() > MAX_LEGS {
-            return Err(ConfigError::invalid(f, "legs", format!("{} legs", self.legs.len()), &format!("must hold 1..={MAX_LEGS} legs")));
+            return Err(ConfigError::invalid(
+                f,
+                "legs",
+                format!("{} legs", self.legs.len()),
+                &format!("must hold 1..={MAX_LEGS} legs"),
+            ));
         }
         let mut seen: Vec<&str> = Vec::new();
         for (li, leg) in self.legs.iter().enumerate() {
-            if leg.name.is_empty() || !leg.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-                return Err(ConfigError::invalid(f, &format!("legs[{li}].name"), format!("{:?}", leg.name), "must be non-empty [A-Za-z0-9_]"));
+            if leg.name.is_empty()
+                || !leg
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_')
+            {
+                return Err(ConfigError::invalid(
+                    f,
+                    &format!("legs[{li}].name"),
+                    format!("{:?}", leg.name),
+                    "must be non-empty [A-Za-z0-9_]",
+                ));
             }
             for (ji, j) in leg.joints.iter().enumerate() {
                 let key = format!("legs[{li}].joints[{ji}]");
-                if j.is_empty() || j.len() > 31 || !j.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-                    return Err(ConfigError::invalid(f, &key, format!("{j:?}"), "must be 1..=31 characters of [A-Za-z0-9_]"));
+                if j.is_empty()
+                    || j.len() > 31
+                    || !j.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+                {
+                    return Err(ConfigError::invalid(
+                        f,
+                        &key,
+                        format!("{j:?}"),
+                        "must be 1..=31 characters of [A-Za-z0-9_]",
+                    ));
                 }
                 if seen.contains(&j.as_str()) {
-                    return Err(ConfigError::invalid(f, &key, format!("{j:?}"), "joint names must be unique"));
+                    return Err(ConfigError::invalid(
+                        f,
+                        &key,
+                        format!("{j:?}"),
+                        "joint names must be unique",
+                    ));
                 }
                 seen.push(j);
             }
@@ -98,10 +192,26 @@ impl Config {
         // [drive]
         positive(f, "drive.gear_ratio", self.drive.gear_ratio)?;
         if !(1..=24).contains(&self.drive.encoder_bits) {
-            return Err(ConfigError::invalid(f, "drive.encoder_bits", self.drive.encoder_bits, "must lie in [1, 24]"));
+            return Err(ConfigError::invalid(
+                f,
+                "drive.encoder_bits",
+                self.drive.encoder_bits,
+                "must lie in [1, 24]",
+            ));
         }
-        in_range(f, "drive.torque_resolution_nm", self.drive.torque_resolution_nm, 1e-9, 1.0)?;
-        let max_torque = self.robot.drives.iter().map(|d| d.torque_limit_nm).fold(0.0, f64::max);
+        in_range(
+            f,
+            "drive.torque_resolution_nm",
+            self.drive.torque_resolution_nm,
+            1e-9,
+            1.0,
+        )?;
+        let max_torque = self
+            .robot
+            .drives
+            .iter()
+            .map(|d| d.torque_limit_nm)
+            .fold(0.0, f64::max);
         if max_torque / self.drive.torque_resolution_nm > i32::MAX as f64 {
             return Err(ConfigError::invalid(
                 f,
@@ -111,21 +221,52 @@ impl Config {
             ));
         }
         if !(1..=60_000).contains(&self.drive.watchdog_ms) {
-            return Err(ConfigError::invalid(f, "drive.watchdog_ms", self.drive.watchdog_ms, "must lie in [1, 60000]"));
+            return Err(ConfigError::invalid(
+                f,
+                "drive.watchdog_ms",
+                self.drive.watchdog_ms,
+                "must lie in [1, 60000]",
+            ));
         }
         if u64::from(self.drive.watchdog_ms) * 1_000_000 < 2 * self.cycle.period_ns {
-            return Err(ConfigError::invalid(f, "drive.watchdog_ms", self.drive.watchdog_ms, "must cover at least two periods (cycle.period_ns)"));
+            return Err(ConfigError::invalid(
+                f,
+                "drive.watchdog_ms",
+                self.drive.watchdog_ms,
+                "must cover at least two periods (cycle.period_ns)",
+            ));
         }
         // [model]
         let s = self.model.substep_ns;
-        if s == 0 || s > self.cycle.period_ns || self.cycle.period_ns % s != 0 {
-            return Err(ConfigError::invalid(f, "model.substep_ns", s, "must be > 0 and divide cycle.period_ns"));
+        if s == 0 || s > self.cycle.period_ns || !self.cycle.period_ns.is_multiple_of(s) {
+            return Err(ConfigError::invalid(
+                f,
+                "model.substep_ns",
+                s,
+                "must be > 0 and divide cycle.period_ns",
+            ));
         }
         // [trajectory]
-        in_range(f, "trajectory.amplitude_deg", self.trajectory.amplitude_deg, -180.0, 180.0)?;
-        positive(f, "trajectory.move_duration_s", self.trajectory.move_duration_s)?;
+        in_range(
+            f,
+            "trajectory.amplitude_deg",
+            self.trajectory.amplitude_deg,
+            -180.0,
+            180.0,
+        )?;
+        positive(
+            f,
+            "trajectory.move_duration_s",
+            self.trajectory.move_duration_s,
+        )?;
         // [controller]
-        in_range(f, "controller.lambda_per_s", self.controller.lambda_per_s, 1e-3, 1e4)?;
+        in_range(
+            f,
+            "controller.lambda_per_s",
+            self.controller.lambda_per_s,
+            1e-3,
+            1e4,
+        )?;
         for (i, g) in self.controller.tdc.gain_kgm2.iter().enumerate() {
             positive(f, &format!("controller.tdc.gain_kgm2[{i}]"), *g)?;
         }
@@ -135,7 +276,11 @@ impl Config {
             positive(f, &format!("controller.st_tdc.delta[{i}]"), st.delta[i])?;
         }
         positive(f, "controller.st_tdc.sigma_kgm2", st.sigma_kgm2)?;
-        non_negative(f, "controller.st_tdc.initial_gain_kgm2", st.initial_gain_kgm2)?;
+        non_negative(
+            f,
+            "controller.st_tdc.initial_gain_kgm2",
+            st.initial_gain_kgm2,
+        )?;
         if st.law == super::GainLaw::Clamped && st.initial_gain_kgm2 < st.sigma_kgm2 {
             return Err(ConfigError::invalid(
                 f,
@@ -144,30 +289,79 @@ impl Config {
                 "must be >= controller.st_tdc.sigma_kgm2 with law = \"clamped\" (paper Fig. 2: m0 >= sigma)",
             ));
         }
-        non_negative(f, "controller.st_tdc.adaptation_filter_hz", st.adaptation_filter_hz)?;
+        non_negative(
+            f,
+            "controller.st_tdc.adaptation_filter_hz",
+            st.adaptation_filter_hz,
+        )?;
         let nyquist = 0.5e9 / self.cycle.period_ns as f64;
         if st.adaptation_filter_hz >= nyquist {
-            return Err(ConfigError::invalid(f, "controller.st_tdc.adaptation_filter_hz", st.adaptation_filter_hz, &format!("must be below the Nyquist rate {nyquist} Hz")));
+            return Err(ConfigError::invalid(
+                f,
+                "controller.st_tdc.adaptation_filter_hz",
+                st.adaptation_filter_hz,
+                &format!("must be below the Nyquist rate {nyquist} Hz"),
+            ));
         }
-        non_negative(f, "controller.st_tdc.gain_ceiling_kgm2", st.gain_ceiling_kgm2)?;
+        non_negative(
+            f,
+            "controller.st_tdc.gain_ceiling_kgm2",
+            st.gain_ceiling_kgm2,
+        )?;
         if st.gain_ceiling_kgm2 > 0.0 && st.gain_ceiling_kgm2 < st.sigma_kgm2 {
-            return Err(ConfigError::invalid(f, "controller.st_tdc.gain_ceiling_kgm2", st.gain_ceiling_kgm2, "must be 0 (none) or >= sigma_kgm2"));
+            return Err(ConfigError::invalid(
+                f,
+                "controller.st_tdc.gain_ceiling_kgm2",
+                st.gain_ceiling_kgm2,
+                "must be 0 (none) or >= sigma_kgm2",
+            ));
         }
         // [bus]
         let pfx = &self.bus.service_prefix;
-        if pfx.is_empty() || pfx.len() > 64 || !pfx.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-            return Err(ConfigError::invalid(f, "bus.service_prefix", format!("{pfx:?}"), "must be 1..=64 characters of [A-Za-z0-9_-]"));
+        if pfx.is_empty()
+            || pfx.len() > 64
+            || !pfx
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(ConfigError::invalid(
+                f,
+                "bus.service_prefix",
+                format!("{pfx:?}"),
+                "must be 1..=64 characters of [A-Za-z0-9_-]",
+            ));
         }
         if !(1..=10_000).contains(&self.bus.lost_after_missed_cycles) {
-            return Err(ConfigError::invalid(f, "bus.lost_after_missed_cycles", self.bus.lost_after_missed_cycles, "must lie in [1, 10000]"));
+            return Err(ConfigError::invalid(
+                f,
+                "bus.lost_after_missed_cycles",
+                self.bus.lost_after_missed_cycles,
+                "must lie in [1, 10000]",
+            ));
         }
         if self.bus.lockstep_reply_timeout_ms == 0 {
-            return Err(ConfigError::invalid(f, "bus.lockstep_reply_timeout_ms", 0, "must be > 0"));
+            return Err(ConfigError::invalid(
+                f,
+                "bus.lockstep_reply_timeout_ms",
+                0,
+                "must be > 0",
+            ));
         }
         // [realtime]
-        for (key, prio) in [("realtime.master_priority", self.realtime.master_priority), ("realtime.emulator_priority", self.realtime.emulator_priority)] {
+        for (key, prio) in [
+            ("realtime.master_priority", self.realtime.master_priority),
+            (
+                "realtime.emulator_priority",
+                self.realtime.emulator_priority,
+            ),
+        ] {
             if !(1..=99).contains(&prio) {
-                return Err(ConfigError::invalid(f, key, prio, "SCHED_FIFO priority must lie in [1, 99]"));
+                return Err(ConfigError::invalid(
+                    f,
+                    key,
+                    prio,
+                    "SCHED_FIFO priority must lie in [1, 99]",
+                ));
             }
         }
         if self.realtime.emulator_priority >= self.realtime.master_priority {
@@ -178,17 +372,31 @@ impl Config {
                 "must be below realtime.master_priority",
             ));
         }
-        for (key, cpu) in [("realtime.master_cpu", self.realtime.master_cpu), ("realtime.emulator_cpu", self.realtime.emulator_cpu)] {
+        for (key, cpu) in [
+            ("realtime.master_cpu", self.realtime.master_cpu),
+            ("realtime.emulator_cpu", self.realtime.emulator_cpu),
+        ] {
             if cpu >= 1024 {
-                return Err(ConfigError::invalid(f, key, cpu, "must be a CPU index < 1024"));
+                return Err(ConfigError::invalid(
+                    f,
+                    key,
+                    cpu,
+                    "must be a CPU index < 1024",
+                ));
             }
         }
         // [log]
         if self.log.dir.is_empty() {
-            return Err(ConfigError::invalid(f, "log.dir", "\"\"", "must not be empty"));
+            return Err(ConfigError::invalid(
+                f,
+                "log.dir",
+                "\"\"",
+                "must not be empty",
+            ));
         }
         let min_queue = (5_000_000_000 / self.cycle.period_ns) as usize;
-        if self.log.queue_capacity_cycles < min_queue || self.log.queue_capacity_cycles > 10_000_000 {
+        if self.log.queue_capacity_cycles < min_queue || self.log.queue_capacity_cycles > 10_000_000
+        {
             return Err(ConfigError::invalid(
                 f,
                 "log.queue_capacity_cycles",
@@ -197,16 +405,36 @@ impl Config {
             ));
         }
         if !(10..=10_000).contains(&self.log.flush_interval_ms) {
-            return Err(ConfigError::invalid(f, "log.flush_interval_ms", self.log.flush_interval_ms, "must lie in [10, 10000]"));
+            return Err(ConfigError::invalid(
+                f,
+                "log.flush_interval_ms",
+                self.log.flush_interval_ms,
+                "must lie in [10, 10000]",
+            ));
         }
         if self.log.rotate_size_mb == 0 {
-            return Err(ConfigError::invalid(f, "log.rotate_size_mb", 0, "must be > 0"));
+            return Err(ConfigError::invalid(
+                f,
+                "log.rotate_size_mb",
+                0,
+                "must be > 0",
+            ));
         }
         if self.log.rotate_interval_s == 0 {
-            return Err(ConfigError::invalid(f, "log.rotate_interval_s", 0, "must be > 0"));
+            return Err(ConfigError::invalid(
+                f,
+                "log.rotate_interval_s",
+                0,
+                "must be > 0",
+            ));
         }
         if !(1..=19).contains(&self.log.zstd_level) {
-            return Err(ConfigError::invalid(f, "log.zstd_level", self.log.zstd_level, "must lie in [1, 19]"));
+            return Err(ConfigError::invalid(
+                f,
+                "log.zstd_level",
+                self.log.zstd_level,
+                "must lie in [1, 19]",
+            ));
         }
         Ok(())
     }

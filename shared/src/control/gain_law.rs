@@ -20,7 +20,11 @@ pub struct GainParams {
 
 impl GainParams {
     pub fn filter_alpha_for(cutoff_hz: f64, period_s: f64) -> f64 {
-        if cutoff_hz <= 0.0 { 1.0 } else { 1.0 - (-std::f64::consts::TAU * cutoff_hz * period_s).exp() }
+        if cutoff_hz <= 0.0 {
+            1.0
+        } else {
+            1.0 - (-std::f64::consts::TAU * cutoff_hz * period_s).exp()
+        }
     }
 }
 
@@ -33,7 +37,11 @@ pub struct AdaptiveGain {
 
 impl AdaptiveGain {
     pub fn new(params: GainParams, m0: f64) -> Self {
-        AdaptiveGain { params, m: m0, s_filtered: 0.0 }
+        AdaptiveGain {
+            params,
+            m: m0,
+            s_filtered: 0.0,
+        }
     }
 
     pub fn gain(&self) -> f64 {

@@ -58,7 +58,10 @@ impl ControllerBank {
                         sigma: st.sigma_kgm2,
                         ceiling: st.gain_ceiling_kgm2,
                         law: st.law,
-                        filter_alpha: GainParams::filter_alpha_for(st.adaptation_filter_hz, period_s),
+                        filter_alpha: GainParams::filter_alpha_for(
+                            st.adaptation_filter_hz,
+                            period_s,
+                        ),
                         period_s,
                     },
                     st.initial_gain_kgm2,
@@ -71,7 +74,9 @@ impl ControllerBank {
             kind,
             laws,
             encoders: std::array::from_fn(|j| Encoder::for_joint(cfg, j.min(n - 1))),
-            torque_limit_nm: std::array::from_fn(|j| cfg.robot.drives[j % JOINTS_PER_LEG].torque_limit_nm),
+            torque_limit_nm: std::array::from_fn(|j| {
+                cfg.robot.drives[j % JOINTS_PER_LEG].torque_limit_nm
+            }),
             joint_count: n,
             trajectory: Quintic::from_config(&cfg.trajectory),
             period_s,
@@ -104,7 +109,10 @@ impl ControllerBank {
             let out = self.laws[j].step(&sp, q);
             let limit = self.torque_limit_nm[j];
             let applied = if out.torque_nm.is_finite() && out.gain_kgm2.is_finite() {
-                quantize_torque_nm(out.torque_nm.clamp(-limit, limit), self.torque_resolution_nm)
+                quantize_torque_nm(
+                    out.torque_nm.clamp(-limit, limit),
+                    self.torque_resolution_nm,
+                )
             } else {
                 if fault.is_none() {
                     let (what, value) = if out.gain_kgm2.is_finite() {
@@ -112,7 +120,11 @@ impl ControllerBank {
                     } else {
                         ("gain_kgm2", out.gain_kgm2)
                     };
-                    fault = Some(ControllerFault { joint: j, value, what });
+                    fault = Some(ControllerFault {
+                        joint: j,
+                        value,
+                        what,
+                    });
                 }
                 0.0
             };

@@ -12,7 +12,11 @@ const LAMBDA: f64 = 24.0;
 fn tdc_with_constant_gain_is_a_discrete_pid() {
     let m_bar = 0.0185;
     let mut law = JointLaw::new(Gain::Constant(m_bar), LAMBDA, L, 1.0);
-    let sp = Setpoint { q_rad: 0.01, qd_rad_s: 0.0, qdd_rad_s2: 0.0 };
+    let sp = Setpoint {
+        q_rad: 0.01,
+        qd_rad_s: 0.0,
+        qdd_rad_s2: 0.0,
+    };
     // An arbitrary measurement sequence (a deterministic pseudo-random walk in encoder-sized steps).
     let mut q = 0.0;
     let mut x: u64 = 12345;
@@ -20,13 +24,22 @@ fn tdc_with_constant_gain_is_a_discrete_pid() {
     let (e0, edot0, tau0) = (first.error_rad, first.error_rate_rad_s, first.torque_nm);
     let mut sum_e = 0.0;
     for _ in 0..5000 {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         q += ((x >> 33) as f64 / (1u64 << 31) as f64 - 0.45) * 7.67e-5;
         let out = law.step(&sp, q);
         sum_e += out.error_rad;
         let pid = tau0
-            + (m_bar / L) * ((out.error_rate_rad_s - edot0) + 2.0 * LAMBDA * (out.error_rad - e0) + LAMBDA * LAMBDA * L * sum_e);
-        assert!((out.torque_nm - pid).abs() <= 1e-9 * pid.abs().max(1.0), "{} vs {pid}", out.torque_nm);
+            + (m_bar / L)
+                * ((out.error_rate_rad_s - edot0)
+                    + 2.0 * LAMBDA * (out.error_rad - e0)
+                    + LAMBDA * LAMBDA * L * sum_e);
+        assert!(
+            (out.torque_nm - pid).abs() <= 1e-9 * pid.abs().max(1.0),
+            "{} vs {pid}",
+            out.torque_nm
+        );
     }
     // Hip gains as printed in the notes: K_D 18.5, K_P 888, K_I 10 656.
     assert!((m_bar / L - 18.5).abs() < 1e-9);
@@ -35,7 +48,15 @@ fn tdc_with_constant_gain_is_a_discrete_pid() {
 }
 
 fn params(law: GainLaw, alpha: f64) -> GainParams {
-    GainParams { kappa: 0.2, delta: 0.015, sigma: 5e-5, ceiling: 0.0, law, filter_alpha: alpha, period_s: L }
+    GainParams {
+        kappa: 0.2,
+        delta: 0.015,
+        sigma: 5e-5,
+        ceiling: 0.0,
+        law,
+        filter_alpha: alpha,
+        period_s: L,
+    }
 }
 
 #[test]
@@ -112,10 +133,12 @@ fn bank_saturates_quantises_and_reports_non_finite_output() {
     let n = cfg.joint_count();
     let mut torque = [0.0; MAX_JOINTS];
     let mut diag = [JointCycle::default(); MAX_JOINTS];
-    bank.step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n]).unwrap();
+    bank.step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n])
+        .unwrap();
     // A huge error saturates at the drive limit.
     let far = [-400_000; MAX_JOINTS];
-    bank.step(1, &far[..n], &mut torque[..n], &mut diag[..n]).unwrap();
+    bank.step(1, &far[..n], &mut torque[..n], &mut diag[..n])
+        .unwrap();
     assert_eq!(torque[0], 40.0);
     assert_eq!(torque[2], 20.0);
     let res = cfg.drive.torque_resolution_nm;
@@ -126,7 +149,9 @@ fn bank_saturates_quantises_and_reports_non_finite_output() {
     let mut bad = cfg.clone();
     bad.controller.st_tdc.initial_gain_kgm2 = f64::INFINITY;
     let mut bank = ControllerBank::new(&bad, ControllerKind::StTdc);
-    let err = bank.step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n]).unwrap_err();
+    let err = bank
+        .step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n])
+        .unwrap_err();
     assert_eq!(err.joint, 0);
     assert_eq!(torque[0], 0.0);
 }

@@ -95,7 +95,13 @@ impl TrackingAccumulator {
     }
 
     pub fn finish<S: AsRef<str>>(&self, names: &[S]) -> TrackingTable {
-        let rms = |sum: f64, n: u64| if n == 0 { f64::NAN } else { (sum / n as f64).sqrt() };
+        let rms = |sum: f64, n: u64| {
+            if n == 0 {
+                f64::NAN
+            } else {
+                (sum / n as f64).sqrt()
+            }
+        };
         let joints = self
             .joints
             .iter()
@@ -103,15 +109,25 @@ impl TrackingAccumulator {
             .map(|(a, name)| JointTracking {
                 joint: name.as_ref().to_string(),
                 rms_error_mdeg: rms(a.sum_sq_main, a.n_main) * DEG_PER_RAD * 1e3,
-                rms_error_transient_mdeg: rms(a.sum_sq_transient, a.n_transient) * DEG_PER_RAD * 1e3,
+                rms_error_transient_mdeg: rms(a.sum_sq_transient, a.n_transient)
+                    * DEG_PER_RAD
+                    * 1e3,
                 rms_velocity_error_deg_s: rms(a.sum_sq_vel_main, a.n_main) * DEG_PER_RAD,
-                gain_at_0_5_s_kgm2: if self.cycles > self.transient_cycles { a.gain_at_transient_end } else { f64::NAN },
+                gain_at_0_5_s_kgm2: if self.cycles > self.transient_cycles {
+                    a.gain_at_transient_end
+                } else {
+                    f64::NAN
+                },
                 gain_end_kgm2: a.gain_end,
                 peak_error_mdeg: a.peak_abs_rad * DEG_PER_RAD * 1e3,
                 peak_error_time_s: a.peak_cycle as f64 * self.period_s,
             })
             .collect();
-        TrackingTable { cycles: self.cycles, duration_s: self.cycles as f64 * self.period_s, joints }
+        TrackingTable {
+            cycles: self.cycles,
+            duration_s: self.cycles as f64 * self.period_s,
+            joints,
+        }
     }
 }
 
@@ -119,7 +135,10 @@ impl TrackingTable {
     /// The table as text, one row per joint, the paper's layout: main window, (transient) in brackets.
     pub fn render(&self, title: &str) -> String {
         let mut s = String::new();
-        s.push_str(&format!("{title}  ({} cycles, {:.3} s)\n", self.cycles, self.duration_s));
+        s.push_str(&format!(
+            "{title}  ({} cycles, {:.3} s)\n",
+            self.cycles, self.duration_s
+        ));
         s.push_str(&format!(
             "  {:<15} {:>20} {:>12} {:>11} {:>11} {:>17}\n",
             "joint", "RMS e [1e-3 deg]", "RMS ė", "M̄(0.5 s)", "M̄(end)", "peak |e|"
@@ -153,8 +172,17 @@ mod tests {
     fn windows_split_at_half_a_second_and_rms_is_exact() {
         let mut acc = TrackingAccumulator::new(1e-3, 1);
         for k in 0..1000u64 {
-            let e = if k < 500 { 2e-3 } else { if k % 2 == 0 { 1e-3 } else { -1e-3 } };
-            let j = JointCycle { error_rad: e, error_rate_rad_s: 0.5, gain_kgm2: k as f64, ..Default::default() };
+            let e = if k < 500 {
+                2e-3
+            } else {
+                if k % 2 == 0 { 1e-3 } else { -1e-3 }
+            };
+            let j = JointCycle {
+                error_rad: e,
+                error_rate_rad_s: 0.5,
+                gain_kgm2: k as f64,
+                ..Default::default()
+            };
             acc.push(k, &[j]);
         }
         let t = acc.finish(&["hip"]);

@@ -29,12 +29,25 @@ impl LinkLump {
         let parts: Vec<_> = bodies.collect();
         let m: f64 = parts.iter().map(|p| p.0).sum();
         if m == 0.0 {
-            return LinkLump { mass_kg: 0.0, com_x_m: 0.0, com_z_m: 0.0, inertia_com_kgm2: 0.0 };
+            return LinkLump {
+                mass_kg: 0.0,
+                com_x_m: 0.0,
+                com_z_m: 0.0,
+                inertia_com_kgm2: 0.0,
+            };
         }
         let cx = parts.iter().map(|p| p.0 * p.1).sum::<f64>() / m;
         let cz = parts.iter().map(|p| p.0 * p.2).sum::<f64>() / m;
-        let i = parts.iter().map(|&(mi, x, z, ii)| ii + mi * ((x - cx).powi(2) + (z - cz).powi(2))).sum();
-        LinkLump { mass_kg: m, com_x_m: cx, com_z_m: cz, inertia_com_kgm2: i }
+        let i = parts
+            .iter()
+            .map(|&(mi, x, z, ii)| ii + mi * ((x - cx).powi(2) + (z - cz).powi(2)))
+            .sum();
+        LinkLump {
+            mass_kg: m,
+            com_x_m: cx,
+            com_z_m: cz,
+            inertia_com_kgm2: i,
+        }
     }
 }
 
@@ -54,11 +67,20 @@ pub struct LegDynamics {
 /// Lever vector of link a's rotation as seen by the COM of link i (i ≥ a): the joint-to-joint vector
 /// (0, −l_a) for a < i, the COM for a = i.
 fn lever(links: &[LinkLump; N], lengths: &[f64; 2], i: usize, a: usize) -> (f64, f64) {
-    if a < i { (0.0, -lengths[a]) } else { (links[i].com_x_m, links[i].com_z_m) }
+    if a < i {
+        (0.0, -lengths[a])
+    } else {
+        (links[i].com_x_m, links[i].com_z_m)
+    }
 }
 
 impl LegDynamics {
-    pub fn new(links: [LinkLump; N], link_lengths_m: [f64; 2], rotor_kgm2: [f64; N], gravity_mps2: f64) -> Self {
+    pub fn new(
+        links: [LinkLump; N],
+        link_lengths_m: [f64; 2],
+        rotor_kgm2: [f64; N],
+        gravity_mps2: f64,
+    ) -> Self {
         let mut p = Matrix3::zeros();
         let mut q = Matrix3::zeros();
         let mut gx = [0.0; N];
@@ -82,7 +104,11 @@ impl LegDynamics {
         LegDynamics {
             p,
             q,
-            inertia: [links[0].inertia_com_kgm2, links[1].inertia_com_kgm2, links[2].inertia_com_kgm2],
+            inertia: [
+                links[0].inertia_com_kgm2,
+                links[1].inertia_com_kgm2,
+                links[2].inertia_com_kgm2,
+            ],
             gx,
             gz,
             rotor_kgm2,
@@ -102,7 +128,12 @@ impl LegDynamics {
             )
         });
         let rotor = std::array::from_fn(|j| cfg.robot.drives[j].reflected_rotor_inertia_kgm2);
-        LegDynamics::new(links, cfg.robot.link_lengths_m, rotor, cfg.effective_gravity_mps2())
+        LegDynamics::new(
+            links,
+            cfg.robot.link_lengths_m,
+            rotor,
+            cfg.effective_gravity_mps2(),
+        )
     }
 
     fn absolute(q: &Vector3<f64>) -> Vector3<f64> {
@@ -188,7 +219,9 @@ impl LegDynamics {
     pub fn energy_j(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> f64 {
         let m = self.mass_matrix(q);
         let (s, c) = sin_cos3(&Self::absolute(q));
-        let v: f64 = (0..N).map(|a| self.gravity_mps2 * (-self.gx[a] * s[a] + self.gz[a] * c[a])).sum();
+        let v: f64 = (0..N)
+            .map(|a| self.gravity_mps2 * (-self.gx[a] * s[a] + self.gz[a] * c[a]))
+            .sum();
         0.5 * qd.dot(&(m * qd)) + v
     }
 }

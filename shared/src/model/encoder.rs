@@ -22,7 +22,10 @@ fn splitmix64(mut x: u64) -> u64 {
 
 impl Encoder {
     pub fn new(resolution_rad: f64, offset_counts: f64) -> Self {
-        Encoder { resolution_rad, offset_counts }
+        Encoder {
+            resolution_rad,
+            offset_counts,
+        }
     }
 
     /// The encoder of joint `joint_index` (bus order), its grid offset drawn from
@@ -32,7 +35,10 @@ impl Encoder {
         let offset = if seed == 0 {
             0.0
         } else {
-            (splitmix64(seed.wrapping_mul(1_000_003).wrapping_add(joint_index as u64)) >> 11) as f64
+            (splitmix64(
+                seed.wrapping_mul(1_000_003)
+                    .wrapping_add(joint_index as u64),
+            ) >> 11) as f64
                 / (1u64 << 53) as f64
         };
         Encoder::new(cfg.encoder_resolution_rad(), offset)

@@ -32,7 +32,12 @@ impl LegState {
     /// Every joint at rest at `q_rad`, held by static friction.
     pub fn at_rest(q_rad: [f64; N]) -> Self {
         LegState {
-            joints: std::array::from_fn(|j| JointPhys { q_rad: q_rad[j], qd_rad_s: 0.0, stuck: true, release_dir: 0 }),
+            joints: std::array::from_fn(|j| JointPhys {
+                q_rad: q_rad[j],
+                qd_rad_s: 0.0,
+                stuck: true,
+                release_dir: 0,
+            }),
         }
     }
     pub fn q(&self) -> Vector3<f64> {
@@ -79,11 +84,19 @@ pub struct LegIntegrator {
 
 impl LegIntegrator {
     pub fn new(model: LegModel, substep_ns: u64, period_ns: u64) -> Self {
-        LegIntegrator { model, dt_s: substep_ns as f64 * 1e-9, substeps_per_period: (period_ns / substep_ns) as u32 }
+        LegIntegrator {
+            model,
+            dt_s: substep_ns as f64 * 1e-9,
+            substeps_per_period: (period_ns / substep_ns) as u32,
+        }
     }
 
     pub fn from_config(cfg: &Config) -> Self {
-        LegIntegrator::new(LegModel::from_config(cfg), cfg.model.substep_ns, cfg.cycle.period_ns)
+        LegIntegrator::new(
+            LegModel::from_config(cfg),
+            cfg.model.substep_ns,
+            cfg.cycle.period_ns,
+        )
     }
 
     pub fn substeps_per_period(&self) -> u32 {
@@ -130,7 +143,10 @@ impl LegIntegrator {
                     b[i] += self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]));
                 }
             }
-            x = a.lu().solve(&b).unwrap_or_else(|| Vector3::repeat(f64::NAN));
+            x = a
+                .lu()
+                .solve(&b)
+                .unwrap_or_else(|| Vector3::repeat(f64::NAN));
             // Release the locked joint whose holding torque exceeds its static level by the most.
             let mut worst: Option<(usize, f64)> = None;
             for i in 0..N {
@@ -163,7 +179,11 @@ impl LegIntegrator {
             } else {
                 let v_old = j.qd_rad_s;
                 let v_new = v_old + dt * x[i];
-                let dir_before = if v_old != 0.0 { v_old.signum() } else { f64::from(release_dir[i]) };
+                let dir_before = if v_old != 0.0 {
+                    v_old.signum()
+                } else {
+                    f64::from(release_dir[i])
+                };
                 if self.can_stick(i) && (v_new * dir_before < 0.0 || v_new == 0.0) {
                     // Velocity crossed zero: the switch model locks the joint.
                     j.qd_rad_s = 0.0;

@@ -32,9 +32,24 @@ fn mass_matrix_at_zero_matches_hand_computed_coman_values() {
 #[test]
 fn double_pendulum_matches_textbook_closed_form() {
     let (m1, m2, a1, a2, l1, g) = (1.3, 0.7, 0.15, 0.12, 0.25, 9.81);
-    let point = |m: f64, a: f64| LinkLump { mass_kg: m, com_x_m: 0.0, com_z_m: -a, inertia_com_kgm2: 0.0 };
-    let empty = LinkLump { mass_kg: 0.0, com_x_m: 0.0, com_z_m: 0.0, inertia_com_kgm2: 0.0 };
-    let dynamics = LegDynamics::new([point(m1, a1), point(m2, a2), empty], [l1, 0.2], [0.0; 3], g);
+    let point = |m: f64, a: f64| LinkLump {
+        mass_kg: m,
+        com_x_m: 0.0,
+        com_z_m: -a,
+        inertia_com_kgm2: 0.0,
+    };
+    let empty = LinkLump {
+        mass_kg: 0.0,
+        com_x_m: 0.0,
+        com_z_m: 0.0,
+        inertia_com_kgm2: 0.0,
+    };
+    let dynamics = LegDynamics::new(
+        [point(m1, a1), point(m2, a2), empty],
+        [l1, 0.2],
+        [0.0; 3],
+        g,
+    );
     for (q1, q2, v1, v2) in [(0.3, 0.7, 1.1, -0.4), (-1.2, 2.0, -0.3, 2.5)] {
         let q = Vector3::new(q1, q2, 0.0);
         let qd = Vector3::new(v1, v2, 0.0);
@@ -49,19 +64,29 @@ fn double_pendulum_matches_textbook_closed_form() {
         let grav = dynamics.gravity(&q);
         let g2 = m2 * a2 * g * (q1 + q2).sin();
         let g1 = (m1 * a1 + m2 * l1) * g * q1.sin() + g2;
-        assert!((grav[0] - g1).abs() < 1e-12 && (grav[1] - g2).abs() < 1e-12, "{grav} vs {g1} {g2}");
+        assert!(
+            (grav[0] - g1).abs() < 1e-12 && (grav[1] - g2).abs() < 1e-12,
+            "{grav} vs {g1} {g2}"
+        );
         let h = dynamics.bias(&q, &qd) - grav;
         let s2 = q2.sin();
         let h1 = -m2 * l1 * a2 * s2 * (2.0 * v1 * v2 + v2 * v2);
         let h2 = m2 * l1 * a2 * s2 * v1 * v1;
-        assert!((h[0] - h1).abs() < 1e-12 && (h[1] - h2).abs() < 1e-12, "{h} vs {h1} {h2}");
+        assert!(
+            (h[0] - h1).abs() < 1e-12 && (h[1] - h2).abs() < 1e-12,
+            "{h} vs {h1} {h2}"
+        );
     }
 }
 
 #[test]
 fn mass_matrix_is_symmetric_positive_definite() {
     let d = LegDynamics::from_config(&upright());
-    for q in [Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.7, -1.4, 0.9), Vector3::new(-2.0, 2.5, -1.0)] {
+    for q in [
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(0.7, -1.4, 0.9),
+        Vector3::new(-2.0, 2.5, -1.0),
+    ] {
         let m = d.mass_matrix(&q);
         assert!((m - m.transpose()).abs().max() < 1e-15);
         assert!(m.cholesky().is_some(), "not positive definite at {q}: {m}");
@@ -85,7 +110,10 @@ fn frictionless_leg_conserves_energy_under_full_gravity() {
     }
     // A 10 s passive swing: kinetic energy reaches a large share of the total, the total stays.
     assert!(swing > 0.5, "the leg did not swing (max kinetic {swing} J)");
-    assert!(worst / swing < 1e-3, "energy drift {worst} J over a swing of {swing} J");
+    assert!(
+        worst / swing < 1e-3,
+        "energy drift {worst} J over a swing of {swing} J"
+    );
 }
 
 #[test]
@@ -99,17 +127,29 @@ fn torque_below_static_friction_holds_above_moves() {
     let with_hip = |extra: f64| [g0[0] + extra, g0[1], g0[2]];
     let mut held = LegState::at_rest([0.0; 3]);
     it.step(&mut held, &with_hip(0.9 * fs), 20 * 1000);
-    assert_eq!(held.joints[0].q_rad, 0.0, "a torque below static friction moved the hip");
+    assert_eq!(
+        held.joints[0].q_rad, 0.0,
+        "a torque below static friction moved the hip"
+    );
     assert!(held.joints[0].stuck);
     let mut moved = LegState::at_rest([0.0; 3]);
     it.step(&mut moved, &with_hip(1.2 * fs), 20 * 200);
-    assert!(moved.joints[0].q_rad > 1e-3, "a torque above static friction left the hip at {}", moved.joints[0].q_rad);
+    assert!(
+        moved.joints[0].q_rad > 1e-3,
+        "a torque above static friction left the hip at {}",
+        moved.joints[0].q_rad
+    );
     assert_eq!(moved.joints[0].release_dir, 1);
 }
 
 #[test]
 fn sliding_friction_is_coulomb_viscous_stribeck() {
-    let f = JointFriction { coulomb_nm: 0.3, static_nm: 0.39, stribeck_velocity_rad_s: 0.02, viscous_nms_per_rad: 0.5 };
+    let f = JointFriction {
+        coulomb_nm: 0.3,
+        static_nm: 0.39,
+        stribeck_velocity_rad_s: 0.02,
+        viscous_nms_per_rad: 0.5,
+    };
     assert!((f.sliding_nm(0.0, 1.0) + 0.39).abs() < 1e-15);
     assert!((f.sliding_nm(1.0, 1.0) + 0.3 + 0.5).abs() < 1e-12);
     assert!((f.sliding_nm(-1.0, 1.0) - 0.3 - 0.5).abs() < 1e-12);
@@ -128,8 +168,14 @@ fn encoder_resolution_sign_and_multi_turn() {
     assert_eq!(enc.counts(0.5 * delta), 0);
     assert_eq!(enc.counts(1.5 * delta), 1);
     assert_eq!(enc.counts(-0.5 * delta), -1);
-    assert_eq!(enc.counts(std::f64::consts::TAU * 3.0 + 0.1 * delta), 3 * 819_200);
-    assert_eq!(enc.counts(-std::f64::consts::TAU * 2.0 - 0.1 * delta), -2 * 819_200 - 1);
+    assert_eq!(
+        enc.counts(std::f64::consts::TAU * 3.0 + 0.1 * delta),
+        3 * 819_200
+    );
+    assert_eq!(
+        enc.counts(-std::f64::consts::TAU * 2.0 - 0.1 * delta),
+        -2 * 819_200 - 1
+    );
     assert!((enc.angle_rad(819_200) - std::f64::consts::TAU).abs() < 1e-14);
     // Offsets are fractions of a count, different per joint, none without a seed.
     let a = Encoder::for_joint(&cfg, 0).offset_counts();

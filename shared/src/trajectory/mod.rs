@@ -20,7 +20,10 @@ pub struct Quintic {
 
 impl Quintic {
     pub fn new(amplitude_rad: f64, move_duration_s: f64) -> Self {
-        Quintic { amplitude_rad, move_duration_s }
+        Quintic {
+            amplitude_rad,
+            move_duration_s,
+        }
     }
 
     pub fn from_config(cfg: &TrajectoryConfig) -> Self {
@@ -36,14 +39,22 @@ impl Quintic {
         let n = (t_s / period).floor();
         let tau = t_s / period - n;
         // Even moves go 0 → A, odd moves A → 0.
-        let (start, span) = if (n as u64) % 2 == 0 { (0.0, self.amplitude_rad) } else { (self.amplitude_rad, -self.amplitude_rad) };
+        let (start, span) = if (n as u64).is_multiple_of(2) {
+            (0.0, self.amplitude_rad)
+        } else {
+            (self.amplitude_rad, -self.amplitude_rad)
+        };
         // s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero velocity and acceleration at both ends.
         let t2 = tau * tau;
         let t3 = t2 * tau;
         let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
         let ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2);
         let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2);
-        Setpoint { q_rad: start + span * s, qd_rad_s: span * ds / period, qdd_rad_s2: span * dds / (period * period) }
+        Setpoint {
+            q_rad: start + span * s,
+            qd_rad_s: span * ds / period,
+            qdd_rad_s2: span * dds / (period * period),
+        }
     }
 }
 
@@ -61,7 +72,10 @@ mod tests {
         for (t, q) in [(0.0, 0.0), (3.0, 20.0), (6.0, 0.0), (9.0, 20.0)] {
             let p = tr.sample(t);
             assert!((p.q_rad.to_degrees() - q).abs() < 1e-9, "t={t}: {p:?}");
-            assert!(p.qd_rad_s.abs() < 1e-12 && p.qdd_rad_s2.abs() < 1e-12, "t={t}: {p:?}");
+            assert!(
+                p.qd_rad_s.abs() < 1e-12 && p.qdd_rad_s2.abs() < 1e-12,
+                "t={t}: {p:?}"
+            );
         }
         assert!((tr.sample(1.5).q_rad.to_degrees() - 10.0).abs() < 1e-9);
     }
@@ -87,10 +101,19 @@ mod tests {
             let mid = tr.sample(t);
             assert!((b.q_rad - a.q_rad).abs() < 1e-6, "q jumps at {t}");
             assert!((b.qd_rad_s - a.qd_rad_s).abs() < 1e-5, "qd jumps at {t}");
-            assert!((b.qdd_rad_s2 - a.qdd_rad_s2).abs() < 1e-4, "qdd jumps at {t}");
+            assert!(
+                (b.qdd_rad_s2 - a.qdd_rad_s2).abs() < 1e-4,
+                "qdd jumps at {t}"
+            );
             // Derivatives by central differences.
-            assert!(((b.q_rad - a.q_rad) / (2.0 * h) - mid.qd_rad_s).abs() < 1e-6, "qd at {t}");
-            assert!(((b.qd_rad_s - a.qd_rad_s) / (2.0 * h) - mid.qdd_rad_s2).abs() < 1e-5, "qdd at {t}");
+            assert!(
+                ((b.q_rad - a.q_rad) / (2.0 * h) - mid.qd_rad_s).abs() < 1e-6,
+                "qd at {t}"
+            );
+            assert!(
+                ((b.qd_rad_s - a.qd_rad_s) / (2.0 * h) - mid.qdd_rad_s2).abs() < 1e-5,
+                "qdd at {t}"
+            );
             t += 0.0999;
         }
         // Across the move boundaries themselves.
