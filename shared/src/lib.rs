@@ -11,5 +11,6 @@ pub mod control;
 pub mod metrics;
 pub mod model;
 pub mod record;
+pub mod rt;
 pub mod trajectory;
 pub mod units;
