@@ -5,6 +5,7 @@ mod launch;
 mod logger;
 mod master;
 mod plot;
+mod sdnotify;
 mod sim;
 
 use clap::{Parser, Subcommand};

@@ -4,7 +4,9 @@
 pub(super) fn pin_to(cpu: usize) -> Result<(), String> {
     let max_cpus = 8 * std::mem::size_of::<libc::cpu_set_t>();
     if cpu >= max_cpus {
-        return Err(format!("CPU index {cpu} beyond the {max_cpus} a cpu_set_t holds"));
+        return Err(format!(
+            "CPU index {cpu} beyond the {max_cpus} a cpu_set_t holds"
+        ));
     }
     // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET stays in bounds (checked above).
     let rc = unsafe {

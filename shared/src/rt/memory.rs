@@ -17,11 +17,14 @@ pub(super) fn configure_allocator(warnings: &mut Vec<String>) {
         // SAFETY: as above.
         let mmap_ok = unsafe { libc::mallopt(libc::M_MMAP_MAX, 0) } == 1;
         if !(trim_ok && mmap_ok) {
-            warnings.push("mallopt(M_TRIM_THRESHOLD/M_MMAP_MAX) refused: freed heap may fault again".into());
+            warnings.push(
+                "mallopt(M_TRIM_THRESHOLD/M_MMAP_MAX) refused: freed heap may fault again".into(),
+            );
         }
     }
     #[cfg(not(target_env = "gnu"))]
-    warnings.push("allocator tuning needs glibc: freed heap may be returned and fault again".into());
+    warnings
+        .push("allocator tuning needs glibc: freed heap may be returned and fault again".into());
 }
 
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: every mapped page now and later stays in RAM.
@@ -117,5 +120,9 @@ pub(super) fn locked_kib() -> Option<u64> {
 /// The `VmLck:   1234 kB` line of a `/proc/<pid>/status` text.
 pub(super) fn parse_vm_lck_kib(status: &str) -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmLck:"))?;
-    line["VmLck:".len()..].split_whitespace().next()?.parse().ok()
+    line["VmLck:".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }

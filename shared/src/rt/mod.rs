@@ -57,7 +57,10 @@ pub fn apply(request: &RtRequest) -> RtReport {
     let scheduled = match sched::set(request.fifo_priority) {
         Ok(()) => true,
         Err(e) => {
-            warnings.push(format!("{} refused: {e}", describe_policy(request.fifo_priority)));
+            warnings.push(format!(
+                "{} refused: {e}",
+                describe_policy(request.fifo_priority)
+            ));
             false
         }
     };
@@ -82,21 +85,24 @@ pub fn apply(request: &RtRequest) -> RtReport {
             report.priority
         ));
     }
-    if let Some(cpu) = pinned {
-        if report.cpus != [cpu] {
-            warnings.push(format!("pinned to CPU {cpu} but CPUs {:?} in force", report.cpus));
-        }
+    if let Some(cpu) = pinned
+        && report.cpus != [cpu]
+    {
+        warnings.push(format!(
+            "pinned to CPU {cpu} but CPUs {:?} in force",
+            report.cpus
+        ));
     }
     if locked && report.memory_locked_kib == 0 {
         warnings.push("mlockall accepted but VmLck reads 0 kB".to_string());
     }
-    if let Some(ns) = slack_set {
-        if report.timer_slack_ns > ns {
-            warnings.push(format!(
-                "timer slack {ns} ns accepted but {} ns in force",
-                report.timer_slack_ns
-            ));
-        }
+    if let Some(ns) = slack_set
+        && report.timer_slack_ns > ns
+    {
+        warnings.push(format!(
+            "timer slack {ns} ns accepted but {} ns in force",
+            report.timer_slack_ns
+        ));
     }
     warnings.append(&mut report.warnings);
     report.warnings = warnings;

@@ -106,7 +106,11 @@ impl fmt::Display for RtReport {
             "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} warnings=",
             self.policy,
             self.priority,
-            if cpus.is_empty() { "unknown".to_string() } else { cpus.join(",") },
+            if cpus.is_empty() {
+                "unknown".to_string()
+            } else {
+                cpus.join(",")
+            },
             self.memory_locked_kib,
             self.timer_slack_ns,
         )?;

@@ -56,7 +56,11 @@ impl RtRequest {
             cpu: Some(cpu),
             lock_memory,
             prefault_stack_kib: DEFAULT_PREFAULT_STACK_KIB,
-            prefault_heap_kib: if lock_memory { DEFAULT_PREFAULT_HEAP_KIB } else { 0 },
+            prefault_heap_kib: if lock_memory {
+                DEFAULT_PREFAULT_HEAP_KIB
+            } else {
+                0
+            },
             timer_slack_ns: Some(1),
         }
     }

@@ -1,4 +1,8 @@
 //! Timer slack of the calling thread: how late the kernel may fire a sleeper's timer to batch wake-ups.
+//!
+//! The default is 50 µs, which would show up as wake-up latency. Recent kernels ignore the slack of
+//! SCHED_FIFO threads and report 0 for them (measured on 6.18); the request of 1 ns still matters
+//! when FIFO is refused and the loop runs as SCHED_OTHER.
 
 /// Set the calling thread's timer slack.
 pub(super) fn set(slack_ns: u64) -> Result<(), String> {

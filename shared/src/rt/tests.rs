@@ -87,12 +87,23 @@ fn a_refused_setting_is_one_warning_and_the_rest_still_applies() {
         timer_slack_ns: Some(1),
     };
     let report = on_thread(move || apply(&request));
-    let fifo: Vec<_> = report.warnings.iter().filter(|w| w.contains("SCHED_FIFO")).collect();
-    let cpu: Vec<_> = report.warnings.iter().filter(|w| w.contains("CPU 1000")).collect();
+    let fifo: Vec<_> = report
+        .warnings
+        .iter()
+        .filter(|w| w.contains("SCHED_FIFO"))
+        .collect();
+    let cpu: Vec<_> = report
+        .warnings
+        .iter()
+        .filter(|w| w.contains("CPU 1000"))
+        .collect();
     assert_eq!(fifo.len(), 1, "{report}");
     assert_eq!(cpu.len(), 1, "{report}");
     assert_eq!(report.policy, SchedPolicy::Other, "{report}");
-    assert!(report.timer_slack_ns <= 1, "timer slack still applied: {report}");
+    assert!(
+        report.timer_slack_ns <= 1,
+        "timer slack still applied: {report}"
+    );
 }
 
 #[test]
@@ -170,7 +181,14 @@ fn report_is_one_line_with_every_field() {
     let report = on_thread(read_report);
     let line = report.to_string();
     assert!(!line.contains('\n'));
-    for key in ["policy=", "priority=", "cpus=", "memory_locked_kib=", "timer_slack_ns=", "warnings="] {
+    for key in [
+        "policy=",
+        "priority=",
+        "cpus=",
+        "memory_locked_kib=",
+        "timer_slack_ns=",
+        "warnings=",
+    ] {
         assert!(line.contains(key), "{line}");
     }
     let with_warnings = RtReport {
@@ -191,8 +209,14 @@ fn vm_lck_is_parsed_from_proc_status() {
 fn requests_follow_the_realtime_config() {
     let rt = Config::default_config().realtime;
     let m = RtRequest::master(&rt);
-    assert_eq!((m.fifo_priority, m.cpu), (Some(rt.master_priority), Some(rt.master_cpu)));
+    assert_eq!(
+        (m.fifo_priority, m.cpu),
+        (Some(rt.master_priority), Some(rt.master_cpu))
+    );
     let e = RtRequest::emulator(&rt);
-    assert_eq!((e.fifo_priority, e.cpu), (Some(rt.emulator_priority), Some(rt.emulator_cpu)));
+    assert_eq!(
+        (e.fifo_priority, e.cpu),
+        (Some(rt.emulator_priority), Some(rt.emulator_cpu))
+    );
     assert_eq!(m.lock_memory, rt.lock_memory);
 }
