@@ -83,6 +83,12 @@ stop_load() {
 }
 trap stop_load EXIT
 
+isolation() { # isolcpus=, nohz_full=, rcu_nocbs= of the kernel command line, or "none"
+    local found
+    found=$(tr ' ' '\n' </proc/cmdline | grep -E '^(isolcpus|nohz_full|rcu_nocbs)=' | tr '\n' ' ' || true)
+    echo "${found:-none}"
+}
+
 machine_facts() {
     local hz preempt
     if [ -r "/boot/config-$(uname -r)" ]; then
@@ -116,7 +122,7 @@ machine_facts() {
 | CPU | $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //'), $(nproc) online ($(cat /sys/devices/system/cpu/online)) |
 | virtualisation | $(systemd-detect-virt 2>/dev/null || echo unknown)$(grep -qw hypervisor /proc/cpuinfo && echo ', hypervisor flag set') |
 | RT throttling | sched_rt_runtime_us=$(cat /proc/sys/kernel/sched_rt_runtime_us) per sched_rt_period_us=$(cat /proc/sys/kernel/sched_rt_period_us) |
-| isolcpus / nohz_full | $(tr ' ' '\n' </proc/cmdline | grep -E '^(isolcpus|nohz_full|rcu_nocbs)=' | tr '\n' ' ' || true) |
+| isolcpus / nohz_full | $(isolation) |
 | cpufreq governor | $(cat /sys/devices/system/cpu/cpu0/cpufreq/scaling_governor 2>/dev/null || echo 'n/a') |
 | cyclictest | $(cyclictest --help 2>&1 | head -1) |
 | stress-ng | $(stress-ng --version 2>&1 | head -1) |
