@@ -16,7 +16,7 @@ mod status;
 mod torque;
 pub mod wait;
 
-pub use al::{AlMachine, AlState, AlTransition, al_code};
+pub use al::{AL_ACK_FLAG, AL_ERROR_FLAG, AlMachine, AlState, AlTransition, al_code};
 pub use cia402::{Cia402, Cia402State, Command, controlword, error_code, statusword};
 pub use mailbox::{Identity, IdentityMismatch, MailboxRequest, MailboxResponse, mailbox_abort};
 pub use names::ServiceNames;

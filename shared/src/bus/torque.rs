@@ -1,16 +1,8 @@
 //! Torque on the bus is an integer number of `drive.torque_resolution_nm` increments, as a drive's
-//! 0x6071 target torque is. Both the master and `rtmaster sim` quantise through these functions, so a
-//! lockstep run over the bus and the single-process simulation apply the very same torque values.
+//! 0x6071 target torque is. The conversion itself lives in `units` (the controller bank quantises with
+//! it); re-exported here so bus users find it next to the payloads, plus the master's checked encoder.
 
-/// Nearest increment (ties away from zero), saturated to the i32 range; NaN maps to 0.
-pub fn torque_to_increments(nm: f64, resolution_nm: f64) -> i32 {
-    (nm / resolution_nm).round() as i32
-}
-
-/// The torque a drive applies for `increments`.
-pub fn increments_to_torque(increments: i32, resolution_nm: f64) -> f64 {
-    increments as f64 * resolution_nm
-}
+pub use crate::units::{increments_to_torque, torque_to_increments};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TorqueError {

@@ -1,0 +1,99 @@
+//! The emulator's ports and its loop: sleep on the frame event, answer, repeat.
+
+use crate::joint::Joint;
+use crate::{JointSpec, rt};
+use iceoryx2::prelude::*;
+use rtmaster_shared::bus::services::{self, Role};
+use rtmaster_shared::bus::wait::{self, FdWait};
+use rtmaster_shared::bus::{Identity, LegFrame, MailboxResponse, ServiceNames, mailbox_abort};
+use rtmaster_shared::config::Config;
+use std::time::Duration;
+
+/// Idle wake-up (no master yet, or between frames): serve the mailbox and see signals.
+const IDLE_WAIT_NS: u64 = 20_000_000;
+
+/// Retry `open` until the master has created the service (or we are told to stop).
+fn wait_for<T>(what: &str, mut open: impl FnMut() -> Result<T, String>) -> Result<T, String> {
+    let mut told = false;
+    loop {
+        match open() {
+            Ok(v) => return Ok(v),
+            Err(e) => {
+                if rt::stop_requested() {
+                    return Err(format!("stopped while waiting for {what}: {e}"));
+                }
+                if !told {
+                    eprintln!("joint-emulator: waiting for the master to create {what}");
+                    told = true;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    }
+}
+
+pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
+    let names = ServiceNames::from_config(cfg);
+    let leg = &cfg.legs[spec.leg].name;
+    let node = services::node(&names.joint_node(&spec.name))?;
+    let frame_svc = wait_for("the leg frame service", || services::leg_frame(&node, &names.leg_frame(leg), Role::User))?;
+    let frame_ev = wait_for("the frame event", || services::wake_event(&node, &names.leg_frame_event(leg), Role::User))?;
+    let reply_svc = wait_for("the reply service", || services::joint_reply(&node, &names.joint_reply(&spec.name), Role::User))?;
+    let reply_ev = wait_for("the reply event", || services::wake_event(&node, &names.reply_event(), Role::User))?;
+    let phys_svc = wait_for("the physics service", || services::leg_physics(&node, &names.leg_physics(leg), Role::User))?;
+    let mbox_svc = wait_for("the mailbox", || services::mailbox(&node, &names.joint_mailbox(&spec.name), Role::User))?;
+    let e = |what: &str, err: &dyn std::fmt::Debug| format!("cannot create {what}: {err:?}");
+    let frames = frame_svc.subscriber_builder().create().map_err(|x| e("frame subscriber", &x))?;
+    let frame_listener = frame_ev.listener_builder().create().map_err(|x| e("frame listener", &x))?;
+    let replies = reply_svc.publisher_builder().create().map_err(|x| e("reply publisher", &x))?;
+    let reply_notifier = reply_ev.notifier_builder().create().map_err(|x| e("reply notifier", &x))?;
+    let phys_pub = phys_svc.publisher_builder().create().map_err(|x| e("physics publisher", &x))?;
+    let phys_sub = phys_svc.subscriber_builder().create().map_err(|x| e("physics subscriber", &x))?;
+    let mailbox = mbox_svc.server_builder().create().map_err(|x| e("mailbox server", &x))?;
+    let identity = Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?;
+    // SAFETY: the descriptor is only polled, never closed; the listener outlives every use.
+    let fd = unsafe { frame_listener.file_descriptor().native_handle() };
+
+    let mut joint = Joint::new(cfg, spec);
+    eprintln!("joint-emulator {}: ready (leg {leg}, slot {}, bus index {})", spec.name, spec.in_leg, spec.bus_index);
+    while !rt::stop_requested() {
+        let now = wait::monotonic_ns();
+        let timeout = joint.drive.watchdog_remaining_ns(now).map_or(IDLE_WAIT_NS, |r| r.clamp(1, IDLE_WAIT_NS));
+        if wait::wait_readable(fd, timeout) == FdWait::Ready {
+            let _ = frame_listener.try_wait(|_| {});
+        }
+        let mut newest: Option<LegFrame> = None;
+        while let Ok(Some(s)) = frames.receive() {
+            newest = Some(*s.payload());
+        }
+        if let Some(f) = newest {
+            let arrived = wait::monotonic_ns();
+            while let Ok(Some(p)) = phys_sub.receive() {
+                joint.mate_state(p.payload());
+            }
+            if let Some((phys, mut reply)) = joint.on_frame(&f, arrived) {
+                let _ = phys_pub.send_copy(phys);
+                reply.reply_tx_ns = wait::monotonic_ns();
+                let _ = replies.send_copy(reply);
+                if f.header.clock == rtmaster_shared::bus::ClockMode::Lockstep as u8 {
+                    let _ = reply_notifier.notify();
+                }
+            }
+        }
+        if joint.drive.check_watchdog(wait::monotonic_ns()) {
+            eprintln!("joint-emulator {}: watchdog expired: torque off (SAFE-OP+ERR 0x001B)", spec.name);
+        }
+        while let Ok(Some(req)) = mailbox.receive() {
+            let resp = if !joint.drive.al.mailbox_active() {
+                MailboxResponse { abort_code: mailbox_abort::DEVICE_STATE, ..Default::default() }
+            } else if req.payload().object == 1 {
+                MailboxResponse { abort_code: mailbox_abort::NONE, _pad: 0, identity }
+            } else {
+                MailboxResponse { abort_code: mailbox_abort::NO_OBJECT, ..Default::default() }
+            };
+            let _ = req.send_copy(resp);
+        }
+    }
+    eprintln!("joint-emulator {}: stopping", spec.name);
+    Ok(())
+}
