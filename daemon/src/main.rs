@@ -34,6 +34,10 @@ enum Command {
     Inspect(inspect::Args),
     /// Configuration tools.
     Config(ConfigArgs),
+    /// Ask the running daemon for joint states, WKC, latency and misses.
+    Status(master::StatusArgs),
+    /// Ask the running daemon to stop (joints to SAFE-OP, log finished).
+    Stop(master::StatusArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -68,6 +72,8 @@ fn main() -> ExitCode {
         Command::Sim(a) => sim::main(a),
         Command::Inspect(a) => inspect::main(a),
         Command::Config(a) => config_main(a),
+        Command::Status(a) => master::status_main(a),
+        Command::Stop(a) => master::stop_main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

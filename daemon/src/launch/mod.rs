@@ -1,8 +1,126 @@
-//! `rtmaster launch`: the daemon plus one joint-emulator process per joint.
+//! `rtmaster launch`: the daemon (in this process) plus one `joint-emulator` process per joint,
+//! live progress on a terminal, a timing summary and the results at the end.
+
+mod children;
+
+use crate::master::{self, ClockArg, ControllerArg, ScenarioArg};
+use children::Children;
+use rtmaster_shared::bus::ServiceNames;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Controller (default: `controller.kind`, ST-TDC).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub clock: ClockArg,
+    /// Trajectory time, s (default: `cycle.duration_s`, 24 s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    #[arg(long, value_enum)]
+    pub scenario: Option<ScenarioArg>,
+    /// Service prefix (default: `bus.service_prefix`); runs side by side need different ones.
+    #[arg(long)]
+    pub prefix: Option<String>,
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Write the control cycles' trace in the format of `rtmaster sim --csv`.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// The joint-emulator binary (default: next to this executable).
+    #[arg(long, value_name = "FILE")]
+    pub emulator: Option<PathBuf>,
+}
 
-pub fn main(_args: Args) -> Result<(), String> {
-    Err("not implemented yet".into())
+fn emulator_path(given: Option<PathBuf>) -> Result<PathBuf, String> {
+    if let Some(p) = given {
+        return Ok(p);
+    }
+    let exe = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
+    let dir = exe.parent().ok_or("executable has no folder")?;
+    for candidate in [dir.join("joint-emulator"), dir.join("../joint-emulator")] {
+        if candidate.is_file() {
+            return Ok(candidate);
+        }
+    }
+    Err(format!("joint-emulator not found next to {} (build it, or pass --emulator)", exe.display()))
+}
+
+pub fn main(args: Args) -> Result<(), String> {
+    let run_args = master::Args {
+        config: args.config.clone(),
+        controller: args.controller,
+        clock: args.clock,
+        duration: args.duration,
+        scenario: args.scenario,
+        prefix: args.prefix.clone(),
+        log_dir: args.log_dir.clone(),
+        csv: args.csv.clone(),
+    };
+    let (cfg, kind, clock) = run_args.configure()?;
+    let emulator = emulator_path(args.emulator)?;
+    let prefix = ServiceNames::from_config(&cfg).prefix;
+    let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
+    let total = cfg.cycle_count();
+    let running = master::start(cfg, kind, clock, args.csv)?;
+    let board = running.board.clone();
+    let start = Instant::now();
+    while !board.bus_ready.load(Relaxed) && !running.is_finished() {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let mut children = Children::default();
+    if !running.is_finished() {
+        for j in &joints {
+            if let Err(e) = children.spawn(&emulator, j, args.config.as_deref(), &prefix) {
+                board.stop.store(true, Relaxed);
+                let _ = running.wait();
+                children.stop_all();
+                return Err(e);
+            }
+        }
+    }
+    let tty = std::io::stderr().is_terminal();
+    let mut last_print = Instant::now();
+    while !running.is_finished() {
+        std::thread::sleep(Duration::from_millis(20));
+        if let Some(msg) = children.check_exits() {
+            eprintln!("\rrtmaster launch: {msg}");
+        }
+        if tty && last_print.elapsed() > Duration::from_millis(200) {
+            last_print = Instant::now();
+            let kc = board.control_cycle.load(Relaxed);
+            eprint!(
+                "\r{:>7.1} s  cycle {:>8}  control {:>6.1}/{:.1} s  WKC ok {:>8} incomplete {:>5} zero {:>5}  misses {:>4}  worst latency {:>6.0} µs   ",
+                start.elapsed().as_secs_f64(),
+                board.cycle.load(Relaxed),
+                kc as f64 * 1e-3,
+                total as f64 * 1e-3,
+                board.wkc_complete.load(Relaxed),
+                board.wkc_incomplete.load(Relaxed),
+                board.wkc_zero.load(Relaxed),
+                board.missed_deadlines.load(Relaxed),
+                board.latency.max_ns() as f64 / 1000.0
+            );
+            let _ = std::io::stderr().flush();
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let summary = running.wait();
+    children.stop_all();
+    println!("{}", summary.render_timing());
+    println!("{}", summary.table.render(&format!("Tracking ({}, {} clock)", kind.as_str(), clock.as_str())));
+    println!("log: {}", summary.log_path);
+    match (summary.completed, summary.error) {
+        (true, _) => Ok(()),
+        (false, Some(e)) => Err(e),
+        (false, None) => Err("stopped before the trajectory completed".into()),
+    }
 }

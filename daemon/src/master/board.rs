@@ -1,0 +1,135 @@
+//! What the RT thread tells the other threads, through atomics only (no lock on the RT side):
+//! counters, histograms, per-joint states, and the supervisor's identity checks.
+
+use rtmaster_shared::config::MAX_JOINTS;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU32, AtomicU64, Ordering::Relaxed};
+
+/// Fixed 1 µs buckets up to `BUCKETS` µs, one overflow bucket; the exact maximum kept aside.
+pub const BUCKETS: usize = 5000;
+
+pub struct Histogram {
+    buckets: Box<[AtomicU64]>,
+    count: AtomicU64,
+    max_ns: AtomicU64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Histogram {
+            buckets: (0..=BUCKETS).map(|_| AtomicU64::new(0)).collect(),
+            count: AtomicU64::new(0),
+            max_ns: AtomicU64::new(0),
+        }
+    }
+}
+
+impl Histogram {
+    pub fn record(&self, ns: u64) {
+        let b = ((ns / 1000) as usize).min(BUCKETS);
+        self.buckets[b].fetch_add(1, Relaxed);
+        self.count.fetch_add(1, Relaxed);
+        self.max_ns.fetch_max(ns, Relaxed);
+    }
+    pub fn count(&self) -> u64 {
+        self.count.load(Relaxed)
+    }
+    pub fn max_ns(&self) -> u64 {
+        self.max_ns.load(Relaxed)
+    }
+    /// Upper edge of the bucket holding quantile `q` (1 µs resolution; the overflow bucket reports the max).
+    pub fn quantile_ns(&self, q: f64) -> u64 {
+        let n = self.count();
+        if n == 0 {
+            return 0;
+        }
+        let target = ((n as f64) * q).ceil().max(1.0) as u64;
+        let mut seen = 0;
+        for (i, b) in self.buckets.iter().enumerate() {
+            seen += b.load(Relaxed);
+            if seen >= target {
+                return if i == BUCKETS { self.max_ns() } else { ((i as u64 + 1) * 1000).min(self.max_ns()) };
+            }
+        }
+        self.max_ns()
+    }
+}
+
+/// Identity check states, set by the RT thread (request) and the supervisor (result).
+pub mod identity {
+    pub const UNKNOWN: u8 = 0;
+    pub const REQUESTED: u8 = 1;
+    pub const OK: u8 = 2;
+    pub const MISMATCH: u8 = 3;
+}
+
+#[derive(Default)]
+pub struct JointBoard {
+    pub al_state: AtomicU8,
+    pub statusword: AtomicU16,
+    pub al_status_code: AtomicU16,
+    pub error_code: AtomicU16,
+    pub consecutive_misses: AtomicU16,
+    pub lost: AtomicBool,
+    pub misses_total: AtomicU64,
+    pub lost_events: AtomicU32,
+    pub recoveries: AtomicU32,
+    pub rejected_frames: AtomicU64,
+    pub position_counts: AtomicU64,
+    pub identity: AtomicU8,
+}
+
+pub mod phase {
+    pub const STARTING: u8 = 0;
+    pub const RUNNING: u8 = 1;
+    pub const STOPPING: u8 = 2;
+    pub const FINISHED: u8 = 3;
+}
+
+/// Shared between the RT thread, the supervisor, the logger drain and `launch`.
+#[derive(Default)]
+pub struct Board {
+    pub stop: AtomicBool,
+    /// Set once the RT thread has created every bus service (emulators may start).
+    pub bus_ready: AtomicBool,
+    pub phase: AtomicU8,
+    pub master_id: AtomicU64,
+    pub cycle: AtomicU64,
+    pub control_cycle: AtomicU64,
+    pub wkc_complete: AtomicU64,
+    pub wkc_incomplete: AtomicU64,
+    pub wkc_zero: AtomicU64,
+    pub missed_deadlines: AtomicU64,
+    pub log_drops: AtomicU64,
+    pub latency: Histogram,
+    pub round_trip: Histogram,
+    pub compute: Histogram,
+    pub joints: [JointBoard; MAX_JOINTS],
+    /// Written by the supervisor only (never touched by the RT thread).
+    pub identity_errors: Mutex<Vec<String>>,
+}
+
+impl Board {
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Relaxed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_from_the_histogram() {
+        let h = Histogram::default();
+        for us in 1..=100u64 {
+            h.record(us * 1000 - 500);
+        }
+        assert_eq!(h.count(), 100);
+        assert_eq!(h.quantile_ns(0.5), 50_000);
+        assert_eq!(h.quantile_ns(0.99), 99_000);
+        assert_eq!(h.max_ns(), 99_500);
+        h.record(7_000_000_000);
+        assert_eq!(h.quantile_ns(1.0), 7_000_000_000, "overflow bucket reports the maximum");
+    }
+}

@@ -1,0 +1,387 @@
+//! The real-time loop: at t_k read the replies to frame k−1, judge the working counter, run the
+//! controller on the inputs latched at t_k, send frame k per leg, push the cycle record, sleep.
+//!
+//! Everything is allocated before the first cycle; the loop itself only reads the clock, sleeps,
+//! and exchanges samples and events over iceoryx2.
+
+use super::alloc_probe::{self, AllocCount};
+use super::board::{Board, identity, phase};
+use super::joints::{JointTrack, Seen, Want};
+use super::ports::Ports;
+use super::sink::LogSink;
+use rtmaster_shared::bus::wait::{self, FdWait};
+use rtmaster_shared::bus::{ClockMode, FrameHeader, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, RxPdo, torque_to_increments};
+use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG, LostJointReaction, MAX_JOINTS};
+use rtmaster_shared::control::ControllerBank;
+use rtmaster_shared::record::{CycleRecord, EventKind, EventLevel, EventRecord, NO_JOINT, WkcVerdict};
+use std::sync::atomic::Ordering::Relaxed;
+
+/// Cycles of INIT requests at the start of a session (clears what a previous master left).
+const INIT_CYCLES: u64 = 5;
+/// Cycles of SAFE-OP requests at the end.
+const SHUTDOWN_CYCLES: u64 = 5;
+/// Control cycles after which the allocation probe is armed (warm-up: first sends, connections).
+const WARMUP_CYCLES: u64 = 200;
+/// Longest start-up before the run is abandoned with the joints' states in the message.
+const STARTUP_TIMEOUT_NS: u64 = 15_000_000_000;
+
+pub struct RunParams {
+    pub cfg: Config,
+    pub kind: ControllerKind,
+    pub clock: ClockMode,
+    pub master_id: u64,
+}
+
+#[derive(Debug, Default)]
+pub struct RtOutcome {
+    pub completed: bool,
+    pub error: Option<String>,
+    pub cycles: u64,
+    pub control_cycles: u64,
+    pub alloc: AllocCount,
+    pub armed_cycles: u64,
+    pub wall_ns: u64,
+    pub control_wall_ns: u64,
+}
+
+fn event(cycle: u64, scheduled_ns: u64, level: EventLevel, kind: EventKind, joint: u8, value: f64, value2: f64) -> EventRecord {
+    EventRecord { cycle, scheduled_ns, level, kind, joint, value, value2 }
+}
+
+/// Why start-up has not finished: every joint not ready, with its states.
+fn startup_hint(cfg: &Config, tracks: &[JointTrack], board: &Board) -> String {
+    let mut parts = Vec::new();
+    for (j, name) in cfg.joint_names().enumerate() {
+        let t = &tracks[j];
+        if t.ready() {
+            continue;
+        }
+        let al = t.al().map_or("no reply", |a| a.as_str());
+        let id = match board.joints[j].identity.load(Relaxed) {
+            identity::OK => "identity ok",
+            identity::MISMATCH => "identity MISMATCH",
+            identity::REQUESTED => "identity requested",
+            _ => "identity unknown",
+        };
+        parts.push(format!(
+            "{name}: AL {al}{} (code 0x{:04X}), CiA 402 {}, {id}",
+            if t.al_error() { "+ERR" } else { "" },
+            t.last.map_or(0, |x| x.al_status_code),
+            t.cia().as_str()
+        ));
+    }
+    parts.join("; ")
+}
+
+pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
+    let cfg = &p.cfg;
+    let mut out = RtOutcome::default();
+    let ports = match Ports::create(cfg) {
+        Ok(ports) => ports,
+        Err(e) => {
+            out.error = Some(e);
+            return out;
+        }
+    };
+    board.bus_ready.store(true, Relaxed);
+    let n = cfg.joint_count();
+    let legs = cfg.legs.len();
+    let period = cfg.cycle.period_ns;
+    let total = cfg.cycle_count();
+    let lost_after = cfg.bus.lost_after_missed_cycles;
+    let res = cfg.drive.torque_resolution_nm;
+    let lockstep = p.clock == ClockMode::Lockstep;
+    let reply_timeout_ns = cfg.bus.lockstep_reply_timeout_ms as u64 * 1_000_000;
+    let mut bank = ControllerBank::new(cfg, p.kind);
+    let mut tracks = [JointTrack::default(); MAX_JOINTS];
+    let mut ever = [false; MAX_JOINTS];
+    let mut newest: [Option<JointReply>; MAX_JOINTS] = [None; MAX_JOINTS];
+    let mut wants = [Want::Init; MAX_JOINTS];
+    let mut torque_on = [false; MAX_JOINTS];
+    let mut in_control = [false; MAX_JOINTS];
+    let mut counts = [0i32; MAX_JOINTS];
+    let mut torque = [0.0f64; MAX_JOINTS];
+    let mut frames = [LegFrame::default(); rtmaster_shared::config::MAX_LEGS];
+    let mut record = CycleRecord { joint_count: n as u8, wkc_expected: n as u16, controller: p.kind as u8, ..Default::default() };
+    let mut k0: Option<u64> = None;
+    let mut stop_at: Option<u64> = None;
+    let mut quick_stop = false;
+    let mut missed_total = 0u64;
+    let mut last_send_ns = 0u64;
+    let mut armed_at: Option<u64> = None;
+    let mut control_started_ns = 0u64;
+    let mut log_drops = 0u64;
+
+    ports.update_connections();
+    let started_ns = wait::monotonic_ns();
+    let t0 = started_ns + 2 * period;
+    let mut k: u64 = 0;
+    loop {
+        // ---- wait for t_k
+        let deadline = t0 + k * period;
+        let (wake, late_ns) = if lockstep {
+            (wait::monotonic_ns(), 0i64)
+        } else {
+            wait::sleep_until(deadline);
+            let mut wake = wait::monotonic_ns();
+            let mut late = wake.saturating_sub(deadline);
+            if late >= period {
+                // Overrun: skip the deadlines that passed, explicitly, and say so.
+                let skipped = late / period;
+                k += skipped;
+                missed_total += skipped;
+                board.missed_deadlines.store(missed_total, Relaxed);
+                let _ = sink.push_event(&event(k, k * period, EventLevel::Warn, EventKind::DeadlineMissed, NO_JOINT, skipped as f64, late as f64));
+                wake = wait::monotonic_ns();
+                late = wake.saturating_sub(t0 + k * period);
+            }
+            board.latency.record(late);
+            (wake, late as i64)
+        };
+        let sync_time_ns = if lockstep { k * period } else { t0 + k * period };
+
+        // ---- 1. replies to frame k−1
+        for j in 0..n {
+            newest[j] = None;
+        }
+        let wait_until = wake + reply_timeout_ns;
+        loop {
+            for j in 0..n {
+                while let Ok(Some(s)) = ports.reply_subs[j].receive() {
+                    let r = *s.payload();
+                    if r.master_id == p.master_id {
+                        newest[j] = Some(r);
+                    }
+                }
+            }
+            if !lockstep || k == 0 {
+                break;
+            }
+            let all_in = (0..n).all(|j| !ever[j] || tracks[j].lost || newest[j].is_some_and(|r| r.tx.cycle + 1 == k));
+            if all_in {
+                break;
+            }
+            let now = wait::monotonic_ns();
+            if now >= wait_until {
+                break;
+            }
+            if wait::wait_readable(ports.reply_fd, wait_until - now) == FdWait::Ready {
+                let _ = ports.reply_listener.try_wait(|_| {});
+            }
+        }
+        let mut answered = 0u16;
+        let mut rtt_ns = 0u64;
+        for j in 0..n {
+            let seen = tracks[j].observe(newest[j].as_ref(), k, lost_after);
+            let jb = &board.joints[j];
+            match seen {
+                Seen::Answered | Seen::Returned(_) => {
+                    answered += 1;
+                    if let Some(r) = newest[j] {
+                        rtt_ns = rtt_ns.max(r.reply_tx_ns.saturating_sub(last_send_ns));
+                    }
+                    if let Seen::Returned(lost_for) = seen
+                        && ever[j]
+                    {
+                        jb.recoveries.fetch_add(1, Relaxed);
+                        let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::JointRecovered, j as u8, lost_for as f64, 0.0));
+                    }
+                    ever[j] = true;
+                }
+                Seen::BecameLost if ever[j] => {
+                    jb.lost_events.fetch_add(1, Relaxed);
+                    jb.identity.store(identity::UNKNOWN, Relaxed);
+                    let _ = sink.push_event(&event(k, k * period, EventLevel::Error, EventKind::JointLost, j as u8, lost_after as f64, 0.0));
+                    if k0.is_some() && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers && !quick_stop {
+                        quick_stop = true;
+                        let _ = sink.push_event(&event(k, k * period, EventLevel::Warn, EventKind::QuickStop, j as u8, 0.0, 0.0));
+                    }
+                }
+                _ => {}
+            }
+        }
+        if k > 0 && !lockstep && answered > 0 {
+            board.round_trip.record(rtt_ns);
+        }
+        let verdict = WkcVerdict::judge(answered, n as u16);
+        match verdict {
+            WkcVerdict::Complete => &board.wkc_complete,
+            WkcVerdict::Incomplete => &board.wkc_incomplete,
+            WkcVerdict::Zero => &board.wkc_zero,
+        }
+        .fetch_add(1, Relaxed);
+
+        // ---- 2. decide: start-up walk, control, quick stop, shutdown
+        for j in 0..n {
+            let id = &board.joints[j].identity;
+            if tracks[j].al() == Some(rtmaster_shared::bus::AlState::PreOp) && id.load(Relaxed) == identity::UNKNOWN {
+                id.store(identity::REQUESTED, Relaxed);
+            }
+        }
+        if stop_at.is_none() && (board.stop_requested() || super::rt::signalled()) {
+            stop_at = Some(k + SHUTDOWN_CYCLES);
+            board.phase.store(phase::STOPPING, Relaxed);
+        }
+        let stopping = stop_at.is_some();
+        let mut control_k: Option<u64> = None;
+        if stopping {
+            wants[..n].fill(Want::Shutdown);
+        } else if let Some(start) = k0 {
+            let kc = k - start;
+            if quick_stop && (0..n).all(|j| tracks[j].ready()) {
+                quick_stop = false;
+            }
+            for j in 0..n {
+                wants[j] = if !quick_stop {
+                    Want::Go
+                } else if tracks[j].lost || !tracks[j].ready() {
+                    Want::Ready
+                } else {
+                    Want::QuickStop
+                };
+            }
+            control_k = Some(kc);
+        } else if k < INIT_CYCLES {
+            wants[..n].fill(Want::Init);
+        } else if (0..n).all(|j| tracks[j].ready()) {
+            k0 = Some(k);
+            control_started_ns = wake;
+            board.phase.store(phase::RUNNING, Relaxed);
+            let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::RunStarted, NO_JOINT, period as f64, 0.0));
+            wants[..n].fill(Want::Go);
+            control_k = Some(0);
+        } else {
+            wants[..n].fill(Want::Ready);
+            let mismatch = (0..n).any(|j| board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
+            if mismatch || wake - started_ns > STARTUP_TIMEOUT_NS {
+                if !mismatch {
+                    out.error = Some(format!("start-up timed out: {}", startup_hint(cfg, &tracks, board)));
+                }
+                stop_at = Some(k + SHUTDOWN_CYCLES);
+                board.phase.store(phase::STOPPING, Relaxed);
+                wants[..n].fill(Want::Shutdown);
+            }
+        }
+
+        // ---- controller on the inputs latched at t_k
+        if let Some(kc) = control_k {
+            for j in 0..n {
+                counts[j] = tracks[j].last.map_or(counts[j], |t| t.position_actual_inc);
+                torque_on[j] = wants[j] == Want::Go && tracks[j].ready();
+                if torque_on[j] && !in_control[j] && kc > 0 {
+                    bank.reset_joint(j, counts[j]);
+                }
+            }
+            if let Err(f) = bank.step(kc, &counts[..n], &mut torque[..n], &mut record.joints[..n]) {
+                let _ = sink.push_event(&event(k, k * period, EventLevel::Error, EventKind::ControllerFault, f.joint as u8, f.value, 0.0));
+                out.error = Some(format!("controller fault: {f}"));
+                stop_at = Some(k + SHUTDOWN_CYCLES);
+                board.phase.store(phase::STOPPING, Relaxed);
+                wants[..n].fill(Want::Shutdown);
+                torque_on[..n].fill(false);
+            }
+            for j in 0..n {
+                if !torque_on[j] {
+                    torque[j] = 0.0;
+                    bank.set_applied(j, 0.0);
+                }
+                in_control[j] = torque_on[j];
+            }
+            board.control_cycle.store(kc, Relaxed);
+            if kc == WARMUP_CYCLES && armed_at.is_none() {
+                alloc_probe::arm();
+                armed_at = Some(k);
+            }
+            if kc + 1 >= total && stop_at.is_none() {
+                out.completed = true;
+                out.control_cycles = kc + 1;
+                out.control_wall_ns = wake - control_started_ns;
+                stop_at = Some(k + SHUTDOWN_CYCLES);
+                board.phase.store(phase::STOPPING, Relaxed);
+                let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::RunFinished, NO_JOINT, (kc + 1) as f64, 0.0));
+            }
+        } else {
+            torque[..n].fill(0.0);
+            in_control[..n].fill(false);
+        }
+
+        // ---- 3. send frame k per leg, wake the joints
+        let header = FrameHeader { master_id: p.master_id, cycle: k, sync_time_ns, period_ns: period, clock: p.clock as u8, leg_index: 0, _pad: [0; 6] };
+        for leg in 0..legs {
+            let f = &mut frames[leg];
+            f.header = FrameHeader { leg_index: leg as u8, ..header };
+            for s in 0..JOINTS_PER_LEG {
+                let j = leg * JOINTS_PER_LEG + s;
+                let id = board.joints[j].identity.load(Relaxed);
+                let (controlword, al) = tracks[j].command(wants[j], id);
+                f.joints[s] = RxPdo {
+                    cycle: k,
+                    sync_time_ns,
+                    controlword,
+                    modes_of_operation: MODE_CYCLIC_SYNC_TORQUE,
+                    requested_al_state: al,
+                    target_torque_inc: if torque_on[j] { torque_to_increments(torque[j], res) } else { 0 },
+                };
+            }
+            ports.send_frame(leg, f);
+        }
+        last_send_ns = wait::monotonic_ns();
+        let compute_ns = last_send_ns.saturating_sub(wake);
+        board.compute.record(compute_ns);
+
+        // ---- 4. record (never waits)
+        record.cycle = k;
+        record.scheduled_ns = k * period;
+        record.wake_latency_ns = late_ns;
+        record.compute_ns = compute_ns.min(u32::MAX as u64) as u32;
+        record.round_trip_ns = rtt_ns.min(u32::MAX as u64) as u32;
+        record.missed_deadlines_total = missed_total;
+        record.log_drops_total = log_drops;
+        record.wkc_answered = answered;
+        record.wkc_verdict = verdict as u8;
+        for j in 0..n {
+            let t = &tracks[j];
+            let d = &mut record.joints[j];
+            if control_k.is_none() {
+                *d = Default::default();
+            }
+            let tx = t.last.unwrap_or_default();
+            d.torque_actual_nm = rtmaster_shared::bus::increments_to_torque(tx.torque_actual_inc, res);
+            d.position_counts = tx.position_actual_inc;
+            d.statusword = tx.statusword;
+            d.al_status_code = tx.al_status_code;
+            d.al_state = tx.al_state;
+            d.reply_ok = (t.consecutive_misses == 0) as u8;
+            d.consecutive_misses = t.consecutive_misses.min(u16::MAX as u32) as u16;
+            let jb = &board.joints[j];
+            jb.al_state.store(tx.al_state, Relaxed);
+            jb.statusword.store(tx.statusword, Relaxed);
+            jb.al_status_code.store(tx.al_status_code, Relaxed);
+            jb.error_code.store(tx.error_code, Relaxed);
+            jb.consecutive_misses.store(d.consecutive_misses, Relaxed);
+            jb.lost.store(t.lost, Relaxed);
+            jb.misses_total.store(t.misses_total, Relaxed);
+            jb.position_counts.store(tx.position_actual_inc as u32 as u64, Relaxed);
+            if let Some(r) = t.last_reply {
+                jb.rejected_frames.store(r.rejects.total(), Relaxed);
+            }
+        }
+        if !sink.push_cycle(&record) {
+            log_drops += 1;
+            board.log_drops.store(log_drops, Relaxed);
+        }
+        board.cycle.store(k, Relaxed);
+
+        if stop_at.is_some_and(|s| k >= s) {
+            break;
+        }
+        k += 1;
+    }
+    if let Some(a) = armed_at {
+        out.alloc = alloc_probe::disarm();
+        out.armed_cycles = k - a;
+    }
+    out.cycles = k + 1;
+    out.wall_ns = wait::monotonic_ns() - started_ns;
+    out
+}

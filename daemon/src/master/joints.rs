@@ -1,0 +1,217 @@
+//! The master's view of one joint: freshness of its replies, misses and loss, and the command that
+//! walks it through AL INIT → PRE-OP → SAFE-OP → OP and CiA 402 to "operation enabled" (or back).
+
+use super::board::identity;
+use rtmaster_shared::bus::{AL_ACK_FLAG, AL_ERROR_FLAG, AlState, Cia402State, JointReply, TxPdo, controlword as cw};
+
+/// What the master wants from a joint this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Want {
+    /// Start of a session: INIT with acknowledge (clears leftovers of a previous master).
+    Init,
+    /// Walk up to OP, CiA 402 "switched on", and wait there.
+    Ready,
+    /// Operation enabled: torque acts.
+    Go,
+    /// Quick stop (held by the brake), ready to resume.
+    QuickStop,
+    /// End of the run: SAFE-OP, voltage off.
+    Shutdown,
+}
+
+/// Result of reading this cycle's reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Seen {
+    Answered,
+    Missed,
+    /// The miss that crossed `lost_after_missed_cycles`.
+    BecameLost,
+    /// First answer after having been lost (value: cycles lost).
+    Returned(u64),
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JointTrack {
+    /// Newest reply of our session (any cycle).
+    pub last: Option<TxPdo>,
+    pub last_reply: Option<JointReply>,
+    pub consecutive_misses: u32,
+    pub misses_total: u64,
+    pub lost: bool,
+    lost_at_cycle: u64,
+    last_cw: u16,
+}
+
+impl JointTrack {
+    /// `reply`: the newest reply of our session, if any arrived since last cycle. It counts for the
+    /// working counter only if it answers frame `k − 1`.
+    pub fn observe(&mut self, reply: Option<&JointReply>, k: u64, lost_after: u32) -> Seen {
+        if let Some(r) = reply {
+            self.last = Some(r.tx);
+            self.last_reply = Some(*r);
+        }
+        let answered = k > 0 && reply.is_some_and(|r| r.tx.cycle + 1 == k);
+        if answered {
+            self.consecutive_misses = 0;
+            if self.lost {
+                self.lost = false;
+                return Seen::Returned(k - self.lost_at_cycle);
+            }
+            return Seen::Answered;
+        }
+        self.consecutive_misses = self.consecutive_misses.saturating_add(1);
+        self.misses_total += 1;
+        if !self.lost && self.consecutive_misses >= lost_after {
+            self.lost = true;
+            self.lost_at_cycle = k;
+            return Seen::BecameLost;
+        }
+        Seen::Missed
+    }
+
+    pub fn al(&self) -> Option<AlState> {
+        self.last.and_then(|t| AlState::from_u8(t.al_state))
+    }
+    pub fn al_error(&self) -> bool {
+        self.last.is_some_and(|t| t.al_state & AL_ERROR_FLAG != 0)
+    }
+    pub fn cia(&self) -> Cia402State {
+        self.last.map_or(Cia402State::NotReadyToSwitchOn, |t| Cia402State::from_statusword(t.statusword))
+    }
+    /// In OP without error and "switched on" or better: can be enabled this cycle.
+    pub fn ready(&self) -> bool {
+        !self.lost
+            && self.al() == Some(AlState::Op)
+            && !self.al_error()
+            && matches!(
+                self.cia(),
+                Cia402State::SwitchedOn | Cia402State::OperationEnabled | Cia402State::QuickStopActive
+            )
+    }
+    pub fn enabled(&self) -> bool {
+        !self.lost && self.al() == Some(AlState::Op) && !self.al_error() && self.cia() == Cia402State::OperationEnabled
+    }
+
+    /// (controlword, AL control) for this cycle. `identity_state`: the supervisor's mailbox check.
+    pub fn command(&mut self, want: Want, identity_state: u8) -> (u16, u8) {
+        let (c, al) = self.command_inner(want, identity_state);
+        self.last_cw = c;
+        (c, al)
+    }
+
+    fn command_inner(&self, want: Want, identity_state: u8) -> (u16, u8) {
+        if want == Want::Init || self.last.is_none() {
+            return (cw::DISABLE_VOLTAGE, AlState::Init as u8 | AL_ACK_FLAG);
+        }
+        let al = self.al().unwrap_or(AlState::Init);
+        if want == Want::Shutdown {
+            return (cw::DISABLE_VOLTAGE, AlState::SafeOp.min(al).max(AlState::Init) as u8 | AL_ACK_FLAG);
+        }
+        if self.al_error() {
+            // Acknowledge, staying where the joint is; the walk continues next cycle.
+            return (cw::DISABLE_VOLTAGE, al as u8 | AL_ACK_FLAG);
+        }
+        match al {
+            AlState::Init => (cw::DISABLE_VOLTAGE, AlState::PreOp as u8),
+            AlState::PreOp if identity_state == identity::OK => (cw::DISABLE_VOLTAGE, AlState::SafeOp as u8),
+            AlState::PreOp => (cw::DISABLE_VOLTAGE, AlState::PreOp as u8),
+            AlState::SafeOp => (cw::DISABLE_VOLTAGE, AlState::Op as u8),
+            AlState::Op => (self.cia_command(want), AlState::Op as u8),
+        }
+    }
+
+    fn cia_command(&self, want: Want) -> u16 {
+        use Cia402State as S;
+        match self.cia() {
+            // A fault reset needs a rising edge: alternate with "disable voltage".
+            S::Fault if self.last_cw == cw::FAULT_RESET_CMD => cw::DISABLE_VOLTAGE,
+            S::Fault => cw::FAULT_RESET_CMD,
+            S::FaultReactionActive | S::NotReadyToSwitchOn => cw::DISABLE_VOLTAGE,
+            S::SwitchOnDisabled => cw::SHUTDOWN,
+            S::ReadyToSwitchOn => cw::SWITCH_ON_CMD,
+            S::SwitchedOn if want == Want::Go => cw::ENABLE_OPERATION_CMD,
+            S::SwitchedOn => cw::SWITCH_ON_CMD,
+            S::OperationEnabled | S::QuickStopActive => match want {
+                Want::Go => cw::ENABLE_OPERATION_CMD,
+                Want::QuickStop => cw::QUICK_STOP,
+                _ => cw::SWITCH_ON_CMD,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rtmaster_shared::bus::{Cia402, FrameHeader, RxPdo};
+
+    /// A drive and AL machine driven by the master's commands: the walk must reach "enabled".
+    #[test]
+    fn the_walk_reaches_operation_enabled_and_recovers_from_a_watchdog_fault() {
+        use rtmaster_shared::bus::{AlMachine, al_code, error_code};
+        let mut al = AlMachine::new();
+        let mut cia = Cia402::new();
+        let mut t = JointTrack::default();
+        let mut reply = |al: &AlMachine, cia: &Cia402, k: u64| JointReply {
+            master_id: 1,
+            tx: TxPdo { cycle: k, statusword: cia.statusword(), al_state: al.register(), ..Default::default() },
+            ..Default::default()
+        };
+        let _ = (FrameHeader::default(), RxPdo::default());
+        let mut run = |t: &mut JointTrack, al: &mut AlMachine, cia: &mut Cia402, want: Want, k0: u64, n: u64| {
+            for k in k0..k0 + n {
+                let (c, a) = t.command(want, identity::OK);
+                al.request(a);
+                if al.process_data_active() {
+                    cia.apply(c);
+                }
+                cia.tick();
+                let r = reply(al, cia, k);
+                t.observe(Some(&r), k + 1, 3);
+            }
+        };
+        run(&mut t, &mut al, &mut cia, Want::Init, 0, 2);
+        assert_eq!(al.state(), AlState::Init);
+        run(&mut t, &mut al, &mut cia, Want::Ready, 2, 10);
+        assert!(t.ready());
+        assert!(!t.enabled(), "waits in switched on");
+        run(&mut t, &mut al, &mut cia, Want::Go, 12, 1);
+        assert!(t.enabled());
+        al.fault(al_code::SM_WATCHDOG);
+        cia.fault(error_code::COMMUNICATION_WATCHDOG);
+        run(&mut t, &mut al, &mut cia, Want::Go, 13, 12);
+        assert!(t.enabled(), "acknowledged, reset and re-enabled: {:?} {:?}", al, cia.state());
+        run(&mut t, &mut al, &mut cia, Want::QuickStop, 25, 1);
+        assert_eq!(cia.state(), Cia402State::QuickStopActive);
+        run(&mut t, &mut al, &mut cia, Want::Go, 26, 1);
+        assert!(t.enabled());
+        run(&mut t, &mut al, &mut cia, Want::Shutdown, 27, 2);
+        assert_eq!(al.state(), AlState::SafeOp);
+        assert_eq!(cia.state(), Cia402State::SwitchOnDisabled);
+    }
+
+    #[test]
+    fn preop_waits_for_the_identity_check() {
+        let mut t = JointTrack::default();
+        let r = JointReply { tx: TxPdo { al_state: AlState::PreOp as u8, ..Default::default() }, ..Default::default() };
+        t.observe(Some(&r), 1, 3);
+        assert_eq!(t.command(Want::Ready, identity::REQUESTED).1, AlState::PreOp as u8);
+        assert_eq!(t.command(Want::Ready, identity::MISMATCH).1, AlState::PreOp as u8);
+        assert_eq!(t.command(Want::Ready, identity::OK).1, AlState::SafeOp as u8);
+    }
+
+    #[test]
+    fn only_replies_to_the_previous_frame_count_and_loss_needs_n_misses() {
+        let mut t = JointTrack::default();
+        let r = |c| JointReply { tx: TxPdo { cycle: c, ..Default::default() }, ..Default::default() };
+        assert_eq!(t.observe(Some(&r(4)), 5, 3), Seen::Answered);
+        assert_eq!(t.observe(Some(&r(4)), 6, 3), Seen::Missed, "an old reply is no answer");
+        assert_eq!(t.observe(None, 7, 3), Seen::Missed);
+        assert_eq!(t.observe(None, 8, 3), Seen::BecameLost);
+        assert!(t.lost);
+        assert_eq!(t.observe(None, 9, 3), Seen::Missed);
+        assert_eq!(t.observe(Some(&r(9)), 10, 3), Seen::Returned(2));
+        assert!(!t.lost);
+        assert_eq!(t.misses_total, 4);
+    }
+}

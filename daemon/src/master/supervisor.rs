@@ -1,0 +1,187 @@
+//! The supervisor thread (a normal thread, never the RT one): holds the daemon's lock (the
+//! exclusively created status service), answers `rtmaster status` / `stop`, and performs the
+//! mailbox identity checks the RT thread asks for through the board.
+
+use super::board::{Board, identity, phase};
+use iceoryx2::prelude::*;
+use rtmaster_shared::bus::services::{self, Role};
+use rtmaster_shared::bus::{
+    Cia402State, Identity, JointStatus, MailboxRequest, ServiceNames, StatusCommand, StatusReply, StatusRequest,
+    fixed_str, mailbox_abort,
+};
+use rtmaster_shared::config::Config;
+use std::sync::Arc;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// Fixed facts of this run for the status reply.
+#[derive(Clone)]
+pub struct RunInfo {
+    pub clock: u8,
+    pub controller: u8,
+    pub period_ns: u64,
+    pub log_path: String,
+}
+
+pub struct Supervisor {
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Supervisor {
+    pub fn join(self) {
+        let _ = self.thread.join();
+    }
+}
+
+/// Ask a running daemon who it is (used to name it when refusing a second one).
+pub fn ask_running(names: &ServiceNames) -> Option<StatusReply> {
+    super::client::request(names, StatusCommand::Status, Duration::from_millis(1000)).ok()
+}
+
+pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Supervisor, String> {
+    let cfg = cfg.clone();
+    let (tx, rx) = mpsc::channel::<Result<(), String>>();
+    let thread = std::thread::Builder::new()
+        .name("rtmaster-supervisor".into())
+        .spawn(move || {
+            let setup = || -> Result<_, String> {
+                let names = ServiceNames::from_config(&cfg);
+                let node = services::node(&format!("{}-supervisor", names.master_node()))?;
+                let status = services::master_status(&node, &names.master_status(), true).map_err(|e| {
+                    match ask_running(&names) {
+                        Some(r) => format!(
+                            "another rtmaster daemon is running on prefix {:?} (pid {}, session {:016x}, {} at cycle {}): stop it with `rtmaster stop --prefix {}`",
+                            names.prefix, r.pid, r.master_id, r.phase_str(), r.cycle, names.prefix
+                        ),
+                        None => format!("{e} (another daemon may be starting on prefix {:?})", names.prefix),
+                    }
+                })?;
+                let server = status.server_builder().create().map_err(|e| format!("status server: {e:?}"))?;
+                let mut clients = Vec::new();
+                let mut mboxes = Vec::new();
+                for j in cfg.joint_names() {
+                    let m = services::mailbox(&node, &names.joint_mailbox(j), Role::Owner)?;
+                    clients.push(m.client_builder().create().map_err(|e| format!("mailbox client: {e:?}"))?);
+                    mboxes.push(m);
+                }
+                Ok((node, status, server, mboxes, clients))
+            };
+            let (_node, _status, server, _mboxes, clients) = match setup() {
+                Ok(v) => {
+                    let _ = tx.send(Ok(()));
+                    v
+                }
+                Err(e) => {
+                    let _ = tx.send(Err(e));
+                    return;
+                }
+            };
+            let names: Vec<String> = cfg.joint_names().map(String::from).collect();
+            let expected: Vec<Identity> = names.iter().map(|n| Identity::expected(&cfg, n).expect("joint")).collect();
+            let mut pending: Vec<Option<(Instant, _)>> = (0..names.len()).map(|_| None).collect();
+            loop {
+                for j in 0..names.len() {
+                    let jb = &board.joints[j];
+                    if jb.identity.load(Relaxed) == identity::REQUESTED && pending[j].is_none() {
+                        if let Ok(p) = clients[j].send_copy(MailboxRequest::read_identity()) {
+                            pending[j] = Some((Instant::now(), p));
+                        }
+                    }
+                    let Some((since, p)) = &pending[j] else { continue };
+                    match p.receive() {
+                        Ok(Some(resp)) => {
+                            let r = *resp.payload();
+                            let verdict = if r.abort_code != mailbox_abort::NONE {
+                                identity::UNKNOWN
+                            } else {
+                                match r.identity.check(&expected[j]) {
+                                    Ok(()) => identity::OK,
+                                    Err(m) => {
+                                        let msg = m.to_string();
+                                        eprintln!("rtmaster: refusing joint: {msg}");
+                                        board.identity_errors.lock().expect("identity errors").push(msg);
+                                        identity::MISMATCH
+                                    }
+                                }
+                            };
+                            jb.identity.store(verdict, Relaxed);
+                            pending[j] = None;
+                        }
+                        _ if since.elapsed() > Duration::from_millis(500) => {
+                            jb.identity.store(identity::UNKNOWN, Relaxed);
+                            pending[j] = None;
+                        }
+                        _ => {}
+                    }
+                }
+                while let Ok(Some(req)) = server.receive() {
+                    if req.payload().command == StatusCommand::Stop as u8 {
+                        board.stop.store(true, Relaxed);
+                    }
+                    let _ = req.send_copy(snapshot(&board, &info, &names));
+                }
+                if board.phase.load(Relaxed) == phase::FINISHED {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        })
+        .map_err(|e| format!("spawn supervisor: {e}"))?;
+    match rx.recv() {
+        Ok(Ok(())) => Ok(Supervisor { thread }),
+        Ok(Err(e)) => {
+            let _ = thread.join();
+            Err(e)
+        }
+        Err(_) => Err("supervisor thread died during set-up".into()),
+    }
+}
+
+pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply {
+    let mut r = StatusReply {
+        pid: std::process::id(),
+        joint_count: names.len() as u8,
+        clock: info.clock,
+        controller: info.controller,
+        phase: board.phase.load(Relaxed),
+        master_id: board.master_id.load(Relaxed),
+        cycle: board.cycle.load(Relaxed),
+        control_cycle: board.control_cycle.load(Relaxed),
+        period_ns: info.period_ns,
+        wkc_complete: board.wkc_complete.load(Relaxed),
+        wkc_incomplete: board.wkc_incomplete.load(Relaxed),
+        wkc_zero: board.wkc_zero.load(Relaxed),
+        missed_deadlines: board.missed_deadlines.load(Relaxed),
+        latency_p50_ns: board.latency.quantile_ns(0.5),
+        latency_p99_ns: board.latency.quantile_ns(0.99),
+        latency_max_ns: board.latency.max_ns(),
+        round_trip_p50_ns: board.round_trip.quantile_ns(0.5),
+        round_trip_p99_ns: board.round_trip.quantile_ns(0.99),
+        round_trip_max_ns: board.round_trip.max_ns(),
+        log_drops: board.log_drops.load(Relaxed),
+        log_path: fixed_str(&info.log_path),
+        ..Default::default()
+    };
+    for (j, name) in names.iter().enumerate() {
+        let b = &board.joints[j];
+        let sw = b.statusword.load(Relaxed);
+        r.joints[j] = JointStatus {
+            name: fixed_str(name),
+            al_state: b.al_state.load(Relaxed),
+            cia402_state: Cia402State::from_statusword(sw) as u8,
+            lost: b.lost.load(Relaxed) as u8,
+            statusword: sw,
+            al_status_code: b.al_status_code.load(Relaxed),
+            error_code: b.error_code.load(Relaxed),
+            consecutive_misses: b.consecutive_misses.load(Relaxed),
+            misses_total: b.misses_total.load(Relaxed),
+            lost_events: b.lost_events.load(Relaxed),
+            recoveries: b.recoveries.load(Relaxed),
+            rejected_frames: b.rejected_frames.load(Relaxed),
+            position_actual_inc: b.position_counts.load(Relaxed) as u32 as i32,
+            ..Default::default()
+        };
+    }
+    r
+}
