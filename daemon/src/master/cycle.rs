@@ -145,6 +145,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             newest[j] = None;
         }
         let wait_until = wake + reply_timeout_ns;
+        let mut continue_pacing = false;
         loop {
             for j in 0..n {
                 while let Ok(Some(s)) = ports.reply_subs[j].receive() {
@@ -157,6 +158,13 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             if !lockstep || k == 0 {
                 break;
             }
+            if !(0..n).any(|j| ever[j] && !tracks[j].lost) {
+                // Nobody to wait for (start-up, or every joint lost): pace at the real period
+                // instead of spinning.
+                wait::sleep_until(wake + period);
+                continue_pacing = true;
+                break;
+            }
             let all_in = (0..n).all(|j| !ever[j] || tracks[j].lost || newest[j].is_some_and(|r| r.tx.cycle + 1 == k));
             if all_in {
                 break;
@@ -167,6 +175,16 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             }
             if wait::wait_readable(ports.reply_fd, wait_until - now) == FdWait::Ready {
                 let _ = ports.reply_listener.try_wait(|_| {});
+            }
+        }
+        if continue_pacing {
+            for j in 0..n {
+                while let Ok(Some(s)) = ports.reply_subs[j].receive() {
+                    let r = *s.payload();
+                    if r.master_id == p.master_id {
+                        newest[j] = Some(r);
+                    }
+                }
             }
         }
         let mut answered = 0u16;
