@@ -108,6 +108,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut quick_stop = false;
     let mut missed_total = 0u64;
     let mut last_send_ns = 0u64;
+    let mut last_sent_cycle: Option<u64> = None;
     let mut armed_at: Option<u64> = None;
     let mut control_started_ns = 0u64;
     let mut log_drops = 0u64;
@@ -165,7 +166,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 continue_pacing = true;
                 break;
             }
-            let all_in = (0..n).all(|j| !ever[j] || tracks[j].lost || newest[j].is_some_and(|r| r.tx.cycle + 1 == k));
+            let all_in = (0..n).all(|j| !ever[j] || tracks[j].lost || newest[j].is_some_and(|r| Some(r.tx.cycle) == last_sent_cycle));
             if all_in {
                 break;
             }
@@ -190,7 +191,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         let mut answered = 0u16;
         let mut rtt_ns = 0u64;
         for j in 0..n {
-            let seen = tracks[j].observe(newest[j].as_ref(), k, lost_after);
+            let seen = tracks[j].observe(newest[j].as_ref(), k, last_sent_cycle, lost_after);
             let jb = &board.joints[j];
             match seen {
                 Seen::Answered | Seen::Returned(_) => {
@@ -344,6 +345,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             ports.send_frame(leg, f);
         }
         last_send_ns = wait::monotonic_ns();
+        last_sent_cycle = Some(k);
         let compute_ns = last_send_ns.saturating_sub(wake);
         board.compute.record(compute_ns);
 

@@ -44,13 +44,14 @@ pub struct JointTrack {
 
 impl JointTrack {
     /// `reply`: the newest reply of our session, if any arrived since last cycle. It counts for the
-    /// working counter only if it answers frame `k − 1`.
-    pub fn observe(&mut self, reply: Option<&JointReply>, k: u64, lost_after: u32) -> Seen {
+    /// working counter only if it answers the previous frame, `expected` (k − 1, or older when the
+    /// master itself overran and skipped deadlines: its own lateness is no joint's miss).
+    pub fn observe(&mut self, reply: Option<&JointReply>, k: u64, expected: Option<u64>, lost_after: u32) -> Seen {
         if let Some(r) = reply {
             self.last = Some(r.tx);
             self.last_reply = Some(*r);
         }
-        let answered = k > 0 && reply.is_some_and(|r| r.tx.cycle + 1 == k);
+        let answered = reply.is_some_and(|r| Some(r.tx.cycle) == expected);
         if answered {
             self.consecutive_misses = 0;
             if self.lost {
@@ -167,7 +168,7 @@ mod tests {
                 }
                 cia.tick();
                 let r = reply(al, cia, k);
-                t.observe(Some(&r), k + 1, 3);
+                t.observe(Some(&r), k + 1, Some(k), 3);
             }
         };
         run(&mut t, &mut al, &mut cia, Want::Init, 0, 2);
@@ -194,7 +195,7 @@ mod tests {
     fn preop_waits_for_the_identity_check() {
         let mut t = JointTrack::default();
         let r = JointReply { tx: TxPdo { al_state: AlState::PreOp as u8, ..Default::default() }, ..Default::default() };
-        t.observe(Some(&r), 1, 3);
+        t.observe(Some(&r), 1, Some(0), 3);
         assert_eq!(t.command(Want::Ready, identity::REQUESTED).1, AlState::PreOp as u8);
         assert_eq!(t.command(Want::Ready, identity::MISMATCH).1, AlState::PreOp as u8);
         assert_eq!(t.command(Want::Ready, identity::OK).1, AlState::SafeOp as u8);
@@ -204,13 +205,13 @@ mod tests {
     fn only_replies_to_the_previous_frame_count_and_loss_needs_n_misses() {
         let mut t = JointTrack::default();
         let r = |c| JointReply { tx: TxPdo { cycle: c, ..Default::default() }, ..Default::default() };
-        assert_eq!(t.observe(Some(&r(4)), 5, 3), Seen::Answered);
-        assert_eq!(t.observe(Some(&r(4)), 6, 3), Seen::Missed, "an old reply is no answer");
-        assert_eq!(t.observe(None, 7, 3), Seen::Missed);
-        assert_eq!(t.observe(None, 8, 3), Seen::BecameLost);
+        assert_eq!(t.observe(Some(&r(4)), 5, Some(4), 3), Seen::Answered);
+        assert_eq!(t.observe(Some(&r(4)), 6, Some(5), 3), Seen::Missed, "an old reply is no answer");
+        assert_eq!(t.observe(None, 7, Some(6), 3), Seen::Missed);
+        assert_eq!(t.observe(None, 8, Some(7), 3), Seen::BecameLost);
         assert!(t.lost);
-        assert_eq!(t.observe(None, 9, 3), Seen::Missed);
-        assert_eq!(t.observe(Some(&r(9)), 10, 3), Seen::Returned(2));
+        assert_eq!(t.observe(None, 9, Some(8), 3), Seen::Missed);
+        assert_eq!(t.observe(Some(&r(9)), 10, Some(9), 3), Seen::Returned(2));
         assert!(!t.lost);
         assert_eq!(t.misses_total, 4);
     }
