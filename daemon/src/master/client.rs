@@ -94,7 +94,16 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
     if args.raw {
         println!("pid={} phase={} cycle={} wkc_complete={} missed={}", r.pid, r.phase_str(), r.cycle, r.wkc_complete, r.missed_deadlines);
         for j in &r.joints[..r.joint_count as usize] {
-            println!("joint={} al=0x{:02X} cia={} lost={}", read_fixed_str(&j.name), j.al_state, j.cia402_state, j.lost);
+            println!(
+                "joint={} al=0x{:02X} cia={} lost={} lost_events={} recoveries={} misses={}",
+                read_fixed_str(&j.name),
+                j.al_state,
+                j.cia402_state,
+                j.lost,
+                j.lost_events,
+                j.recoveries,
+                j.misses_total
+            );
         }
     } else {
         print!("{}", render(&r));
