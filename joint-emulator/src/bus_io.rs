@@ -36,29 +36,68 @@ pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
     let names = ServiceNames::from_config(cfg);
     let leg = &cfg.legs[spec.leg].name;
     let node = services::node(&names.joint_node(&spec.name))?;
-    let frame_svc = wait_for("the leg frame service", || services::leg_frame(&node, &names.leg_frame(leg), Role::User))?;
-    let frame_ev = wait_for("the frame event", || services::wake_event(&node, &names.leg_frame_event(leg), Role::User))?;
-    let reply_svc = wait_for("the reply service", || services::joint_reply(&node, &names.joint_reply(&spec.name), Role::User))?;
-    let reply_ev = wait_for("the reply event", || services::wake_event(&node, &names.reply_event(), Role::User))?;
-    let phys_svc = wait_for("the physics service", || services::leg_physics(&node, &names.leg_physics(leg), Role::User))?;
-    let mbox_svc = wait_for("the mailbox", || services::mailbox(&node, &names.joint_mailbox(&spec.name), Role::User))?;
+    let frame_svc = wait_for("the leg frame service", || {
+        services::leg_frame(&node, &names.leg_frame(leg), Role::User)
+    })?;
+    let frame_ev = wait_for("the frame event", || {
+        services::wake_event(&node, &names.leg_frame_event(leg), Role::User)
+    })?;
+    let reply_svc = wait_for("the reply service", || {
+        services::joint_reply(&node, &names.joint_reply(&spec.name), Role::User)
+    })?;
+    let reply_ev = wait_for("the reply event", || {
+        services::wake_event(&node, &names.reply_event(), Role::User)
+    })?;
+    let phys_svc = wait_for("the physics service", || {
+        services::leg_physics(&node, &names.leg_physics(leg), Role::User)
+    })?;
+    let mbox_svc = wait_for("the mailbox", || {
+        services::mailbox(&node, &names.joint_mailbox(&spec.name), Role::User)
+    })?;
     let e = |what: &str, err: &dyn std::fmt::Debug| format!("cannot create {what}: {err:?}");
-    let frames = frame_svc.subscriber_builder().create().map_err(|x| e("frame subscriber", &x))?;
-    let frame_listener = frame_ev.listener_builder().create().map_err(|x| e("frame listener", &x))?;
-    let replies = reply_svc.publisher_builder().create().map_err(|x| e("reply publisher", &x))?;
-    let reply_notifier = reply_ev.notifier_builder().create().map_err(|x| e("reply notifier", &x))?;
-    let phys_pub = phys_svc.publisher_builder().create().map_err(|x| e("physics publisher", &x))?;
-    let phys_sub = phys_svc.subscriber_builder().create().map_err(|x| e("physics subscriber", &x))?;
-    let mailbox = mbox_svc.server_builder().create().map_err(|x| e("mailbox server", &x))?;
+    let frames = frame_svc
+        .subscriber_builder()
+        .create()
+        .map_err(|x| e("frame subscriber", &x))?;
+    let frame_listener = frame_ev
+        .listener_builder()
+        .create()
+        .map_err(|x| e("frame listener", &x))?;
+    let replies = reply_svc
+        .publisher_builder()
+        .create()
+        .map_err(|x| e("reply publisher", &x))?;
+    let reply_notifier = reply_ev
+        .notifier_builder()
+        .create()
+        .map_err(|x| e("reply notifier", &x))?;
+    let phys_pub = phys_svc
+        .publisher_builder()
+        .create()
+        .map_err(|x| e("physics publisher", &x))?;
+    let phys_sub = phys_svc
+        .subscriber_builder()
+        .create()
+        .map_err(|x| e("physics subscriber", &x))?;
+    let mailbox = mbox_svc
+        .server_builder()
+        .create()
+        .map_err(|x| e("mailbox server", &x))?;
     let identity = Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?;
     // SAFETY: the descriptor is only polled, never closed; the listener outlives every use.
     let fd = unsafe { frame_listener.file_descriptor().native_handle() };
 
     let mut joint = Joint::new(cfg, spec);
-    eprintln!("joint-emulator {}: ready (leg {leg}, slot {}, bus index {})", spec.name, spec.in_leg, spec.bus_index);
+    eprintln!(
+        "joint-emulator {}: ready (leg {leg}, slot {}, bus index {})",
+        spec.name, spec.in_leg, spec.bus_index
+    );
     while !rt::stop_requested() {
         let now = wait::monotonic_ns();
-        let timeout = joint.drive.watchdog_remaining_ns(now).map_or(IDLE_WAIT_NS, |r| r.clamp(1, IDLE_WAIT_NS));
+        let timeout = joint
+            .drive
+            .watchdog_remaining_ns(now)
+            .map_or(IDLE_WAIT_NS, |r| r.clamp(1, IDLE_WAIT_NS));
         if wait::wait_readable(fd, timeout) == FdWait::Ready {
             let _ = frame_listener.try_wait(|_| {});
         }
@@ -81,15 +120,28 @@ pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
             }
         }
         if joint.drive.check_watchdog(wait::monotonic_ns()) {
-            eprintln!("joint-emulator {}: watchdog expired: torque off (SAFE-OP+ERR 0x001B)", spec.name);
+            eprintln!(
+                "joint-emulator {}: watchdog expired: torque off (SAFE-OP+ERR 0x001B)",
+                spec.name
+            );
         }
         while let Ok(Some(req)) = mailbox.receive() {
             let resp = if !joint.drive.al.mailbox_active() {
-                MailboxResponse { abort_code: mailbox_abort::DEVICE_STATE, ..Default::default() }
+                MailboxResponse {
+                    abort_code: mailbox_abort::DEVICE_STATE,
+                    ..Default::default()
+                }
             } else if req.payload().object == 1 {
-                MailboxResponse { abort_code: mailbox_abort::NONE, _pad: 0, identity }
+                MailboxResponse {
+                    abort_code: mailbox_abort::NONE,
+                    _pad: 0,
+                    identity,
+                }
             } else {
-                MailboxResponse { abort_code: mailbox_abort::NO_OBJECT, ..Default::default() }
+                MailboxResponse {
+                    abort_code: mailbox_abort::NO_OBJECT,
+                    ..Default::default()
+                }
             };
             let _ = req.send_copy(resp);
         }

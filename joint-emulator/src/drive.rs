@@ -1,8 +1,10 @@
 //! One joint's drive logic, free of any I/O: which frames it accepts, the AL and CiA 402 state
 //! machines, the communication watchdog, and whether torque reaches the joint.
 
+#[cfg(test)]
+use rtmaster_shared::bus::Cia402State;
 use rtmaster_shared::bus::{
-    AlMachine, AlState, AlTransition, Cia402, Cia402State, Command, FrameHeader, MODE_CYCLIC_SYNC_TORQUE,
+    AlMachine, AlState, AlTransition, Cia402, Command, FrameHeader, MODE_CYCLIC_SYNC_TORQUE,
     RejectCounters, RxPdo, al_code, error_code, torque_to_increments,
 };
 
@@ -61,7 +63,9 @@ impl Drive {
 
     /// Torque reaches the joint only in OP without error, operation enabled, cyclic synchronous torque.
     pub fn torque_enabled(&self) -> bool {
-        self.al.outputs_enabled() && self.cia.torque_enabled() && self.mode_display == MODE_CYCLIC_SYNC_TORQUE
+        self.al.outputs_enabled()
+            && self.cia.torque_enabled()
+            && self.mode_display == MODE_CYCLIC_SYNC_TORQUE
     }
 
     /// Validate a frame's header and this joint's slot without changing any state.
@@ -100,7 +104,12 @@ impl Drive {
     }
 
     /// Take in a frame at `now_ns`: validate, feed the watchdog, run both state machines.
-    pub fn on_frame(&mut self, h: &FrameHeader, rx: &RxPdo, now_ns: u64) -> Result<Accepted, Reject> {
+    pub fn on_frame(
+        &mut self,
+        h: &FrameHeader,
+        rx: &RxPdo,
+        now_ns: u64,
+    ) -> Result<Accepted, Reject> {
         if let Err(r) = self.validate(h, rx) {
             self.count(r);
             return Err(r);
@@ -109,7 +118,10 @@ impl Drive {
         self.last_cycle = Some(h.cycle);
         self.last_valid_ns = now_ns;
         let mut reset = false;
-        if let AlTransition::Changed { to: AlState::Init, .. } = self.al.request(rx.requested_al_state) {
+        if let AlTransition::Changed {
+            to: AlState::Init, ..
+        } = self.al.request(rx.requested_al_state)
+        {
             // INIT restarts the application: fresh drive state, fresh leg.
             self.cia = Cia402::new();
             self.mode_display = 0;
@@ -125,7 +137,8 @@ impl Drive {
 
     /// Nanoseconds until the watchdog fires (None while no master is being served).
     pub fn watchdog_remaining_ns(&self, now_ns: u64) -> Option<u64> {
-        (self.master_id != 0).then(|| (self.last_valid_ns + self.watchdog_ns).saturating_sub(now_ns))
+        (self.master_id != 0)
+            .then(|| (self.last_valid_ns + self.watchdog_ns).saturating_sub(now_ns))
     }
 
     /// Check the watchdog. On expiry: torque off (SAFE-OP+ERR 0x001B, CiA 402 fault 0x8130) if
@@ -158,8 +171,20 @@ mod tests {
 
     const RES: f64 = 1e-5;
 
-    fn frame(master: u64, cycle: u64, cw: u16, al: AlState, torque_inc: i32) -> (FrameHeader, RxPdo) {
-        let h = FrameHeader { master_id: master, cycle, sync_time_ns: cycle * 1_000_000, period_ns: 1_000_000, ..Default::default() };
+    fn frame(
+        master: u64,
+        cycle: u64,
+        cw: u16,
+        al: AlState,
+        torque_inc: i32,
+    ) -> (FrameHeader, RxPdo) {
+        let h = FrameHeader {
+            master_id: master,
+            cycle,
+            sync_time_ns: cycle * 1_000_000,
+            period_ns: 1_000_000,
+            ..Default::default()
+        };
         let rx = RxPdo {
             cycle,
             sync_time_ns: h.sync_time_ns,
@@ -223,7 +248,10 @@ mod tests {
         let (h, rx) = frame(7, k, ENABLE_OPERATION_CMD, AlState::Op, 4_000_001);
         assert_eq!(d.on_frame(&h, &rx, 0), Err(Reject::TorqueOutOfRange));
         let (h, rx) = frame(7, k, ENABLE_OPERATION_CMD, AlState::Op, -4_000_000);
-        assert!(d.on_frame(&h, &rx, 0).is_ok(), "the limit itself is allowed");
+        assert!(
+            d.on_frame(&h, &rx, 0).is_ok(),
+            "the limit itself is allowed"
+        );
         let (h, rx) = frame(7, k + 1, 0x4000 | ENABLE_OPERATION_CMD, AlState::Op, 0);
         assert_eq!(d.on_frame(&h, &rx, 0), Err(Reject::UnknownControlword));
         let (h, mut rx) = frame(7, k + 1, ENABLE_OPERATION_CMD, AlState::Op, 0);
@@ -233,7 +261,15 @@ mod tests {
         rx.cycle += 1;
         assert_eq!(d.on_frame(&h, &rx, 0), Err(Reject::Malformed));
         let r = d.rejects;
-        assert_eq!((r.torque_out_of_range, r.unknown_controlword, r.unsupported_mode, r.malformed), (1, 1, 1, 1));
+        assert_eq!(
+            (
+                r.torque_out_of_range,
+                r.unknown_controlword,
+                r.unsupported_mode,
+                r.malformed
+            ),
+            (1, 1, 1, 1)
+        );
         assert_eq!(r.total(), 4);
     }
 
@@ -255,7 +291,10 @@ mod tests {
         let (h, rx) = frame(9, 0, DISABLE_VOLTAGE, AlState::Init, 0);
         let mut rx = rx;
         rx.requested_al_state |= rtmaster_shared::bus::AL_ACK_FLAG;
-        assert_eq!(d.on_frame(&h, &rx, 200_000_000), Ok(Accepted::Yes { reset: true }));
+        assert_eq!(
+            d.on_frame(&h, &rx, 200_000_000),
+            Ok(Accepted::Yes { reset: true })
+        );
         assert_eq!(d.al.state(), AlState::Init);
         assert!(!d.al.error());
         assert_eq!(d.cia_state(), Cia402State::SwitchOnDisabled);

@@ -1,11 +1,11 @@
 //! One frame's work, without I/O: drive logic, replica integration, the reply and physics state.
 
+use crate::JointSpec;
 use crate::drive::{Accepted, Drive};
 use crate::replica::LegReplica;
-use crate::JointSpec;
 use rtmaster_shared::bus::{
-    AlState, ClockMode, Command, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, PhysicsState, RxPdo, TxPdo,
-    increments_to_torque, torque_to_increments,
+    AlState, ClockMode, Command, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, PhysicsState,
+    RxPdo, TxPdo, increments_to_torque, torque_to_increments,
 };
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
 use rtmaster_shared::model::JointPhys;
@@ -49,7 +49,8 @@ impl Joint {
             resolution_nm: cfg.drive.torque_resolution_nm,
             limit_nm: std::array::from_fn(|j| cfg.robot.drives[j].torque_limit_nm),
             state_cycle: None,
-            max_gap_periods: (cfg.drive.watchdog_ms as u64 * 1_000_000).div_ceil(cfg.cycle.period_ns),
+            max_gap_periods: (cfg.drive.watchdog_ms as u64 * 1_000_000)
+                .div_ceil(cfg.cycle.period_ns),
             mates: [None; N],
             applied_torque_inc: 0,
         }
@@ -58,7 +59,10 @@ impl Joint {
     /// Keep the newest state each leg-mate published.
     pub fn mate_state(&mut self, p: &PhysicsState) {
         let j = p.joint_in_leg as usize;
-        if j < N && j != self.own && self.mates[j].is_none_or(|m| m.cycle <= p.cycle || m.master_id != p.master_id) {
+        if j < N
+            && j != self.own
+            && self.mates[j].is_none_or(|m| m.cycle <= p.cycle || m.master_id != p.master_id)
+        {
             self.mates[j] = Some(*p);
         }
     }
@@ -84,21 +88,34 @@ impl Joint {
             {
                 self.replica.set_mate(
                     j,
-                    JointPhys { q_rad: p.q_rad, qd_rad_s: p.qd_rad_s, stuck: p.stuck != 0, release_dir: p.release_dir },
+                    JointPhys {
+                        q_rad: p.q_rad,
+                        qd_rad_s: p.qd_rad_s,
+                        stuck: p.stuck != 0,
+                        release_dir: p.release_dir,
+                    },
                 );
             }
         }
         let mut torque_nm = [0.0; N];
         let mut braked = [true; N];
         for j in 0..N {
-            let on = if j == self.own { self.drive.torque_enabled() } else { slot_torque_on(&f.joints[j]) };
+            let on = if j == self.own {
+                self.drive.torque_enabled()
+            } else {
+                slot_torque_on(&f.joints[j])
+            };
             if on {
                 let t = increments_to_torque(f.joints[j].target_torque_inc, self.resolution_nm);
                 torque_nm[j] = t.clamp(-self.limit_nm[j], self.limit_nm[j]);
                 braked[j] = false;
             }
         }
-        self.applied_torque_inc = if braked[self.own] { 0 } else { rx.target_torque_inc };
+        self.applied_torque_inc = if braked[self.own] {
+            0
+        } else {
+            rx.target_torque_inc
+        };
         let late_ns = match ClockMode::from_u8(h.clock) {
             ClockMode::Lockstep => 0,
             ClockMode::Realtime => now_ns.saturating_sub(h.sync_time_ns),
@@ -157,7 +174,12 @@ mod tests {
     use rtmaster_shared::bus::{FrameHeader, controlword::*};
 
     fn spec(in_leg: usize) -> JointSpec {
-        JointSpec { name: "x".into(), leg: 0, in_leg, bus_index: in_leg }
+        JointSpec {
+            name: "x".into(),
+            leg: 0,
+            in_leg,
+            bus_index: in_leg,
+        }
     }
 
     fn leg_frame(k: u64, cw: u16, al: AlState, torque_inc: i32) -> LegFrame {
@@ -177,8 +199,14 @@ mod tests {
             requested_al_state: al as u8,
             target_torque_inc: torque_inc,
         };
-        let idle = RxPdo { target_torque_inc: 0, ..slot };
-        LegFrame { header, joints: [slot, idle, idle] }
+        let idle = RxPdo {
+            target_torque_inc: 0,
+            ..slot
+        };
+        LegFrame {
+            header,
+            joints: [slot, idle, idle],
+        }
     }
 
     #[test]
@@ -193,16 +221,24 @@ mod tests {
             (SWITCH_ON_CMD, AlState::Op),
         ];
         for (k, (cw, al)) in walk.iter().enumerate() {
-            let (p, r) = j.on_frame(&leg_frame(k as u64, *cw, *al, 500_000), 0).unwrap();
+            let (p, r) = j
+                .on_frame(&leg_frame(k as u64, *cw, *al, 500_000), 0)
+                .unwrap();
             assert_eq!(r.tx.cycle, k as u64);
             assert_eq!(p.cycle, k as u64 + 1);
             assert_eq!(p.q_rad, 0.0, "held by the brake until enabled");
             assert_eq!(r.tx.torque_actual_inc, 0);
         }
-        let (p, r) = j.on_frame(&leg_frame(5, ENABLE_OPERATION_CMD, AlState::Op, 500_000), 0).unwrap();
+        let (p, r) = j
+            .on_frame(&leg_frame(5, ENABLE_OPERATION_CMD, AlState::Op, 500_000), 0)
+            .unwrap();
         assert_eq!(r.tx.torque_actual_inc, 500_000);
         assert!(p.q_rad > 0.0, "5 N·m moves the hip");
         assert_eq!(r.tx.al_state, AlState::Op as u8);
-        assert!(j.on_frame(&leg_frame(5, ENABLE_OPERATION_CMD, AlState::Op, 0), 0).is_none(), "stale");
+        assert!(
+            j.on_frame(&leg_frame(5, ENABLE_OPERATION_CMD, AlState::Op, 0), 0)
+                .is_none(),
+            "stale"
+        );
     }
 }

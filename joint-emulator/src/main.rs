@@ -6,8 +6,8 @@
 //! on the cyclic path; the mailbox is only answered between frames.
 
 mod bus_io;
-mod joint;
 mod drive;
+mod joint;
 mod replica;
 mod rt;
 
@@ -17,7 +17,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "joint-emulator", version, about = "One emulated joint: drive state machines, watchdog, encoder and a replica of its leg")]
+#[command(
+    name = "joint-emulator",
+    version,
+    about = "One emulated joint: drive state machines, watchdog, encoder and a replica of its leg"
+)]
 pub struct Args {
     /// Joint name as in the configuration (e.g. r_knee_pitch).
     #[arg(long)]
@@ -45,13 +49,25 @@ fn run(args: Args) -> Result<(), String> {
     }
     let (leg, in_leg) = cfg.find_joint(&args.joint).ok_or_else(|| {
         let known: Vec<&str> = cfg.joint_names().collect();
-        format!("joint {:?} is not in the configuration (known: {})", args.joint, known.join(", "))
+        format!(
+            "joint {:?} is not in the configuration (known: {})",
+            args.joint,
+            known.join(", ")
+        )
     })?;
-    let spec = JointSpec { name: args.joint.clone(), leg, in_leg, bus_index: leg * JOINTS_PER_LEG + in_leg };
+    let spec = JointSpec {
+        name: args.joint.clone(),
+        leg,
+        in_leg,
+        bus_index: leg * JOINTS_PER_LEG + in_leg,
+    };
     rt::install_signal_handlers();
     let rt = &cfg.realtime;
     for r in rt::setup(rt.emulator_priority, rt.emulator_cpu, rt.lock_memory) {
-        eprintln!("joint-emulator {}: warning: real-time setting refused, carrying on: {r}", spec.name);
+        eprintln!(
+            "joint-emulator {}: warning: real-time setting refused, carrying on: {r}",
+            spec.name
+        );
     }
     bus_io::serve(&cfg, &spec)
 }

@@ -93,7 +93,11 @@ impl LegReplica {
             if self.braked[j] {
                 // A brake holds the joint; the approximation (the others moved as if it were free)
                 // only matters while some joint of the leg is not enabled.
-                self.state.joints[j] = JointPhys { qd_rad_s: 0.0, stuck: true, ..held.joints[j] };
+                self.state.joints[j] = JointPhys {
+                    qd_rad_s: 0.0,
+                    stuck: true,
+                    ..held.joints[j]
+                };
             }
         }
     }
@@ -113,7 +117,11 @@ mod tests {
         let mut reps: Vec<LegReplica> = (0..N).map(|j| LegReplica::new(&cfg, j, j)).collect();
         for k in 0..300u32 {
             let t = k as f64 * 1e-3;
-            let tau = [2.0 * (7.0 * t).sin(), -1.0 * (5.0 * t).cos(), 0.3 * (3.0 * t).sin()];
+            let tau = [
+                2.0 * (7.0 * t).sin(),
+                -(5.0 * t).cos(),
+                0.3 * (3.0 * t).sin(),
+            ];
             integ.step(&mut mono, &tau, integ.substeps_per_period());
             let published: Vec<JointPhys> = reps.iter().map(|r| r.own()).collect();
             for r in reps.iter_mut() {
@@ -137,7 +145,10 @@ mod tests {
         on_time.step_period(&[5.0, 0.0, 0.0], [false; N], 0);
         late.step_period(&[5.0, 0.0, 0.0], [false; N], 500_000);
         let (a, b) = (on_time.own().q_rad, late.own().q_rad);
-        assert!(b > 0.0 && a > 2.0 * b, "half a period of 5 N·m moves less than a quarter as far: {a} vs {b}");
+        assert!(
+            b > 0.0 && a > 2.0 * b,
+            "half a period of 5 N·m moves less than a quarter as far: {a} vs {b}"
+        );
     }
 
     #[test]

@@ -36,14 +36,22 @@ pub fn setup(priority: u8, cpu: usize, lock_memory: bool) -> Vec<String> {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             libc::CPU_SET(cpu, &mut set);
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                refused.push(format!("CPU affinity {cpu}: {}", std::io::Error::last_os_error()));
+                refused.push(format!(
+                    "CPU affinity {cpu}: {}",
+                    std::io::Error::last_os_error()
+                ));
             }
         } else {
             refused.push(format!("CPU affinity {cpu}: only {ncpu} CPUs online"));
         }
-        let param = libc::sched_param { sched_priority: priority as i32 };
+        let param = libc::sched_param {
+            sched_priority: priority as i32,
+        };
         if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
-            refused.push(format!("SCHED_FIFO {priority}: {}", std::io::Error::last_os_error()));
+            refused.push(format!(
+                "SCHED_FIFO {priority}: {}",
+                std::io::Error::last_os_error()
+            ));
         }
         if lock_memory && libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
             refused.push(format!("mlockall: {}", std::io::Error::last_os_error()));

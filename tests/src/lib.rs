@@ -10,7 +10,10 @@ use std::time::{Duration, Instant};
 fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current exe");
     // …/target/<profile>/deps/<test-binary>
-    exe.parent().and_then(Path::parent).expect("target profile dir").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target profile dir")
+        .to_path_buf()
 }
 
 /// Build `rtmaster` and `joint-emulator` once per test process (cheap when up to date).
@@ -46,7 +49,9 @@ pub fn emulator_bin() -> PathBuf {
 
 /// A service prefix no other test (or run) uses.
 pub fn unique_prefix(test: &str) -> String {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
     format!("t{}_{}_{nanos:x}", std::process::id(), test)
 }
 
@@ -65,8 +70,15 @@ pub struct Proc {
 
 impl Proc {
     pub fn spawn(name: &str, cmd: &mut Command) -> Proc {
-        let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-        Proc { name: name.into(), child: Some(child) }
+        let child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        Proc {
+            name: name.into(),
+            child: Some(child),
+        }
     }
     pub fn pid(&self) -> i32 {
         self.child.as_ref().expect("child").id() as i32
@@ -82,7 +94,11 @@ impl Proc {
     }
     /// Wait for exit and collect the output.
     pub fn wait(&mut self) -> Output {
-        self.child.take().expect("child").wait_with_output().expect("wait")
+        self.child
+            .take()
+            .expect("child")
+            .wait_with_output()
+            .expect("wait")
     }
     /// Wait at most `timeout`, then SIGKILL.
     pub fn wait_timeout(&mut self, timeout: Duration) -> Output {
@@ -108,11 +124,17 @@ impl Drop for Proc {
 
 /// One emulator process per joint of the default configuration, on `prefix`.
 pub fn joint_names() -> Vec<String> {
-    rtmaster_shared::config::Config::default_config().joint_names().map(String::from).collect()
+    rtmaster_shared::config::Config::default_config()
+        .joint_names()
+        .map(String::from)
+        .collect()
 }
 
 pub fn spawn_emulator(joint: &str, prefix: &str) -> Proc {
-    Proc::spawn(joint, Command::new(emulator_bin()).args(["--joint", joint, "--prefix", prefix]))
+    Proc::spawn(
+        joint,
+        Command::new(emulator_bin()).args(["--joint", joint, "--prefix", prefix]),
+    )
 }
 
 /// Poll `f` every 20 ms until it returns Some or `timeout` passes.
@@ -131,12 +153,20 @@ pub fn poll<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T>
 
 /// `rtmaster status --raw` on `prefix`: the per-joint `key=value` lines, or None if no daemon answers.
 pub fn status_raw(prefix: &str) -> Option<String> {
-    let out = Command::new(rtmaster_bin()).args(["status", "--raw", "--prefix", prefix]).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).into_owned())
+    let out = Command::new(rtmaster_bin())
+        .args(["status", "--raw", "--prefix", prefix])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 /// The value of `key` on the status line of `joint`.
 pub fn joint_field(status: &str, joint: &str, key: &str) -> Option<String> {
-    let line = status.lines().find(|l| l.starts_with(&format!("joint={joint} ")))?;
-    line.split_whitespace().find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(String::from))
+    let line = status
+        .lines()
+        .find(|l| l.starts_with(&format!("joint={joint} ")))?;
+    line.split_whitespace()
+        .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(String::from))
 }

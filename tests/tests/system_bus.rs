@@ -10,13 +10,27 @@ const QUICK_STOP_ACTIVE: &str = "5";
 
 fn launch_lockstep(prefix: &str, csv: &std::path::Path) -> String {
     let out = Command::new(rtmaster_bin())
-        .args(["launch", "--clock", "lockstep", "--duration", "0.6", "--controller", "st-tdc", "--prefix", prefix])
+        .args([
+            "launch",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "0.6",
+            "--controller",
+            "st-tdc",
+            "--prefix",
+            prefix,
+        ])
         .arg("--csv")
         .arg(csv)
         .output()
         .expect("launch");
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(out.status.success(), "launch failed: {stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "launch failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     stdout
 }
 
@@ -27,18 +41,40 @@ fn lockstep_twice_is_identical_and_equals_sim() {
     let (a, b, s) = (dir.join("a.csv"), dir.join("b.csv"), dir.join("sim.csv"));
     let out = launch_lockstep(&unique_prefix("ls_a"), &a);
     // The counting allocator around the steady-state loop: nothing reached the allocator.
-    let line = out.lines().find(|l| l.starts_with("steady-state loop over")).unwrap_or_else(|| panic!("{out}"));
-    let n: Vec<u64> = line.split(|c: char| !c.is_ascii_digit()).filter_map(|t| t.parse().ok()).collect();
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("steady-state loop over"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let n: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|t| t.parse().ok())
+        .collect();
     assert!(n[0] >= 300, "probe armed for the steady state: {line}");
     assert_eq!(n[1], 0, "allocations in the RT loop: {line}");
     launch_lockstep(&unique_prefix("ls_b"), &b);
     let st = Command::new(rtmaster_bin())
-        .args(["sim", "--controller", "st-tdc", "--duration", "0.6", "--no-log", "--csv"])
+        .args([
+            "sim",
+            "--controller",
+            "st-tdc",
+            "--duration",
+            "0.6",
+            "--no-log",
+            "--csv",
+        ])
         .arg(&s)
         .output()
         .expect("sim");
-    assert!(st.status.success(), "sim failed: {}", String::from_utf8_lossy(&st.stderr));
-    let (ta, tb, ts) = (std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap(), std::fs::read_to_string(&s).unwrap());
+    assert!(
+        st.status.success(),
+        "sim failed: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let (ta, tb, ts) = (
+        std::fs::read_to_string(&a).unwrap(),
+        std::fs::read_to_string(&b).unwrap(),
+        std::fs::read_to_string(&s).unwrap(),
+    );
     assert_eq!(ta.lines().count(), 601, "header + 600 control cycles");
     assert!(ta == tb, "two lockstep runs differ");
     assert!(ta == ts, "lockstep differs from sim");
@@ -55,45 +91,84 @@ fn killed_joint_is_lost_others_quick_stop_and_restart_recovers() {
     let prefix = unique_prefix("kill_joint");
     let mut daemon = Proc::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args(["run", "--duration", "30", "--controller", "tdc", "--prefix", &prefix]),
+        Command::new(rtmaster_bin()).args([
+            "run",
+            "--duration",
+            "30",
+            "--controller",
+            "tdc",
+            "--prefix",
+            &prefix,
+        ]),
     );
     let joints = joint_names();
     let mut emus: Vec<Proc> = joints.iter().map(|j| spawn_emulator(j, &prefix)).collect();
     let victim = 1; // r_knee_pitch
-    let all_enabled = |s: &str| joints.iter().all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED));
-    poll(Duration::from_secs(15), || status_raw(&prefix).filter(|s| all_enabled(s)))
-        .expect("every joint reaches operation enabled");
+    let all_enabled = |s: &str| {
+        joints
+            .iter()
+            .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
+    };
+    poll(Duration::from_secs(15), || {
+        status_raw(&prefix).filter(|s| all_enabled(s))
+    })
+    .expect("every joint reaches operation enabled");
 
     emus[victim].kill();
     let s = poll(Duration::from_secs(5), || {
-        status_raw(&prefix).filter(|s| joint_field(s, &joints[victim], "lost").as_deref() == Some("1"))
+        status_raw(&prefix)
+            .filter(|s| joint_field(s, &joints[victim], "lost").as_deref() == Some("1"))
     })
     .expect("the killed joint is declared lost");
     let s = poll(Duration::from_secs(5), || {
         status_raw(&prefix).filter(|s| {
-            joints.iter().enumerate().filter(|(i, _)| *i != victim).all(|(_, j)| joint_field(s, j, "cia").as_deref() == Some(QUICK_STOP_ACTIVE))
+            joints
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != victim)
+                .all(|(_, j)| joint_field(s, j, "cia").as_deref() == Some(QUICK_STOP_ACTIVE))
         })
     })
     .unwrap_or_else(|| panic!("the others quick-stop; status:\n{s}"));
-    let lost: u32 = joint_field(&s, &joints[victim], "lost_events").unwrap().parse().unwrap();
+    let lost: u32 = joint_field(&s, &joints[victim], "lost_events")
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(lost >= 1, "{s}");
 
     emus[victim] = spawn_emulator(&joints[victim], &prefix);
     let s = poll(Duration::from_secs(10), || {
-        status_raw(&prefix).filter(|s| all_enabled(s) && joint_field(s, &joints[victim], "lost").as_deref() == Some("0"))
+        status_raw(&prefix).filter(|s| {
+            all_enabled(s) && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
+        })
     })
     .expect("the restarted joint and the others return to operation enabled");
-    let recovered: u32 = joint_field(&s, &joints[victim], "recoveries").unwrap().parse().unwrap();
+    let recovered: u32 = joint_field(&s, &joints[victim], "recoveries")
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(recovered >= 1, "{s}");
 
-    let st = Command::new(rtmaster_bin()).args(["stop", "--prefix", &prefix]).output().unwrap();
+    let st = Command::new(rtmaster_bin())
+        .args(["stop", "--prefix", &prefix])
+        .output()
+        .unwrap();
     assert!(st.status.success());
     let out = daemon.wait_timeout(Duration::from_secs(10));
     let text = String::from_utf8_lossy(&out.stdout);
     // A loaded CI machine may lose a joint for a few cycles on its own: count, don't pin.
-    let events = text.lines().find(|l| l.starts_with("events: ")).unwrap_or_else(|| panic!("{text}"));
-    let n: Vec<u64> = events.split(|c: char| !c.is_ascii_digit()).filter_map(|t| t.parse().ok()).collect();
-    assert!(n[0] >= 1 && n[1] >= 1 && n[2] >= 1, "lost, recovered and quick-stop events recorded: {events}");
+    let events = text
+        .lines()
+        .find(|l| l.starts_with("events: "))
+        .unwrap_or_else(|| panic!("{text}"));
+    let n: Vec<u64> = events
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|t| t.parse().ok())
+        .collect();
+    assert!(
+        n[0] >= 1 && n[1] >= 1 && n[2] >= 1,
+        "lost, recovered and quick-stop events recorded: {events}"
+    );
 }
 
 /// SIGKILL the daemon: every joint's watchdog turns its torque off; a second daemon is refused while
@@ -101,37 +176,80 @@ fn killed_joint_is_lost_others_quick_stop_and_restart_recovers() {
 #[test]
 fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
     let prefix = unique_prefix("kill_daemon");
-    let mut daemon = Proc::spawn("rtmaster", Command::new(rtmaster_bin()).args(["run", "--duration", "30", "--prefix", &prefix]));
+    let mut daemon = Proc::spawn(
+        "rtmaster",
+        Command::new(rtmaster_bin()).args(["run", "--duration", "30", "--prefix", &prefix]),
+    );
     let joints = joint_names();
     let mut emus: Vec<Proc> = joints.iter().map(|j| spawn_emulator(j, &prefix)).collect();
     poll(Duration::from_secs(15), || {
-        status_raw(&prefix).filter(|s| joints.iter().all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED)))
+        status_raw(&prefix).filter(|s| {
+            joints
+                .iter()
+                .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
+        })
     })
     .expect("every joint reaches operation enabled");
 
-    let second = Command::new(rtmaster_bin()).args(["run", "--duration", "1", "--prefix", &prefix]).output().unwrap();
-    assert!(!second.status.success(), "a second daemon on the same prefix must be refused");
+    let second = Command::new(rtmaster_bin())
+        .args(["run", "--duration", "1", "--prefix", &prefix])
+        .output()
+        .unwrap();
+    assert!(
+        !second.status.success(),
+        "a second daemon on the same prefix must be refused"
+    );
     let err = String::from_utf8_lossy(&second.stderr);
-    assert!(err.contains("another rtmaster daemon is running") && err.contains(&format!("pid {}", daemon.pid())), "{err}");
+    assert!(
+        err.contains("another rtmaster daemon is running")
+            && err.contains(&format!("pid {}", daemon.pid())),
+        "{err}"
+    );
 
     daemon.kill();
     // Watchdog 100 ms; the emulators say when it fires. Give the (noisy) machine ample time.
     std::thread::sleep(Duration::from_millis(1500));
-    let again = Command::new(rtmaster_bin()).args(["run", "--duration", "1", "--controller", "tdc", "--prefix", &prefix]).output().unwrap();
+    let again = Command::new(rtmaster_bin())
+        .args([
+            "run",
+            "--duration",
+            "1",
+            "--controller",
+            "tdc",
+            "--prefix",
+            &prefix,
+        ])
+        .output()
+        .unwrap();
     let again_out = String::from_utf8_lossy(&again.stdout).into_owned();
-    assert!(again.status.success(), "new daemon: {again_out}\n{}", String::from_utf8_lossy(&again.stderr));
+    assert!(
+        again.status.success(),
+        "new daemon: {again_out}\n{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
     let control: u64 = again_out
         .split(" control cycles")
         .next()
         .and_then(|h| h.rsplit('(').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
-    assert!(control >= 1000, "the new daemon ran the whole 1 s trajectory: {again_out}");
+    assert!(
+        control >= 1000,
+        "the new daemon ran the whole 1 s trajectory: {again_out}"
+    );
     for e in &mut emus {
         e.signal(libc::SIGTERM);
         let out = e.wait_timeout(Duration::from_secs(5));
         let log = String::from_utf8_lossy(&out.stderr);
-        assert!(log.contains("watchdog expired: torque off"), "{}: {log}", e.name);
-        assert!(out.status.success(), "{} exits cleanly on SIGTERM: {log}", e.name);
+        assert!(
+            log.contains("watchdog expired: torque off"),
+            "{}: {log}",
+            e.name
+        );
+        assert!(
+            out.status.success(),
+            "{} exits cleanly on SIGTERM: {log}",
+            e.name
+        );
     }
 }

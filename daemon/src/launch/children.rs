@@ -10,13 +10,21 @@ pub struct Children {
 }
 
 impl Children {
-    pub fn spawn(&mut self, exe: &PathBuf, joint: &str, config: Option<&Path>, prefix: &str) -> Result<(), String> {
+    pub fn spawn(
+        &mut self,
+        exe: &PathBuf,
+        joint: &str,
+        config: Option<&Path>,
+        prefix: &str,
+    ) -> Result<(), String> {
         let mut cmd = Command::new(exe);
         cmd.arg("--joint").arg(joint).arg("--prefix").arg(prefix);
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }
-        let child = cmd.spawn().map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;
+        let child = cmd
+            .spawn()
+            .map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;
         self.procs.push((joint.to_string(), child));
         Ok(())
     }
@@ -30,7 +38,8 @@ impl Children {
                 msg = Some(format!("joint-emulator {name} exited ({status})"));
             }
         }
-        self.procs.retain_mut(|(_, c)| !matches!(c.try_wait(), Ok(Some(_))));
+        self.procs
+            .retain_mut(|(_, c)| !matches!(c.try_wait(), Ok(Some(_))));
         msg
     }
 

@@ -49,7 +49,10 @@ fn emulator_path(given: Option<PathBuf>) -> Result<PathBuf, String> {
             return Ok(candidate);
         }
     }
-    Err(format!("joint-emulator not found next to {} (build it, or pass --emulator)", exe.display()))
+    Err(format!(
+        "joint-emulator not found next to {} (build it, or pass --emulator)",
+        exe.display()
+    ))
 }
 
 pub fn main(args: Args) -> Result<(), String> {
@@ -116,7 +119,14 @@ pub fn main(args: Args) -> Result<(), String> {
     let summary = running.wait();
     children.stop_all();
     println!("{}", summary.render_timing());
-    println!("{}", summary.table.render(&format!("Tracking ({}, {} clock)", kind.as_str(), clock.as_str())));
+    println!(
+        "{}",
+        summary.table.render(&format!(
+            "Tracking ({}, {} clock)",
+            kind.as_str(),
+            clock.as_str()
+        ))
+    );
     println!("log: {}", summary.log_path);
     match (summary.completed, summary.error) {
         (true, _) => Ok(()),

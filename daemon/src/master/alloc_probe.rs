@@ -19,7 +19,8 @@ static STASH_HITS: AtomicU64 = AtomicU64::new(0);
 const STASH_SLOTS: usize = 8;
 const STASH_SIZE: usize = 64;
 const STASH_ALIGN: usize = 16;
-static STASH: [AtomicPtr<u8>; STASH_SLOTS] = [const { AtomicPtr::new(std::ptr::null_mut()) }; STASH_SLOTS];
+static STASH: [AtomicPtr<u8>; STASH_SLOTS] =
+    [const { AtomicPtr::new(std::ptr::null_mut()) }; STASH_SLOTS];
 static STASH_LEN: AtomicUsize = AtomicUsize::new(0);
 
 pub struct Probe;
@@ -133,7 +134,10 @@ pub fn arm() {
 
 pub fn disarm() -> AllocCount {
     ARMED.store(0, Relaxed);
-    AllocCount { stash_hits: STASH_HITS.load(Relaxed), system_calls: SYSTEM_CALLS.load(Relaxed) }
+    AllocCount {
+        stash_hits: STASH_HITS.load(Relaxed),
+        system_calls: SYSTEM_CALLS.load(Relaxed),
+    }
 }
 
 #[cfg(test)]
@@ -142,18 +146,30 @@ mod tests {
 
     #[test]
     fn counts_only_the_armed_thread_and_recycles_small_blocks() {
-        arm();
-        let v: Vec<u64> = Vec::with_capacity(4); // 32 B: from the stash
-        drop(v);
-        let big: Vec<u8> = Vec::with_capacity(4096); // reaches the allocator
-        drop(big);
-        std::thread::spawn(|| drop(Vec::<u8>::with_capacity(4096))).join().unwrap();
-        let c = disarm();
-        assert_eq!(c.stash_hits, 1);
-        assert!(c.system_calls >= 1, "{c:?}");
-        // The spawn itself allocates on this thread; the child's allocation is not counted.
-        let small = Box::new([0u8; 16]);
-        drop(small);
-        assert_eq!(disarm(), c, "disarmed: nothing counted");
+        let worker = std::thread::spawn(|| {
+            arm();
+            let v: Vec<u64> = Vec::with_capacity(4); // 32 B: from the stash
+            drop(v);
+            let v: Vec<u64> = Vec::with_capacity(6); // 48 B, like an iceoryx2 loan: the same block again
+            drop(v);
+            let big: Vec<u8> = Vec::with_capacity(4096); // reaches the allocator
+            drop(big);
+            let c = disarm();
+            let after: Vec<u8> = Vec::with_capacity(4096);
+            drop(after);
+            (c, disarm())
+        });
+        // Meanwhile this thread allocates freely: not counted.
+        let mine: Vec<Vec<u8>> = (0..100).map(|_| Vec::with_capacity(4096)).collect();
+        drop(mine);
+        let (c, later) = worker.join().unwrap();
+        assert_eq!(
+            c,
+            AllocCount {
+                stash_hits: 2,
+                system_calls: 1
+            }
+        );
+        assert_eq!(later, c, "disarmed: nothing more counted");
     }
 }

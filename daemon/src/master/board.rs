@@ -48,7 +48,11 @@ impl Histogram {
         for (i, b) in self.buckets.iter().enumerate() {
             seen += b.load(Relaxed);
             if seen >= target {
-                return if i == BUCKETS { self.max_ns() } else { ((i as u64 + 1) * 1000).min(self.max_ns()) };
+                return if i == BUCKETS {
+                    self.max_ns()
+                } else {
+                    ((i as u64 + 1) * 1000).min(self.max_ns())
+                };
             }
         }
         self.max_ns()
@@ -80,6 +84,10 @@ pub struct JointBoard {
 }
 
 pub mod phase {
+    #[allow(
+        dead_code,
+        reason = "the value a fresh board starts with; named for the status reply"
+    )]
     pub const STARTING: u8 = 0;
     pub const RUNNING: u8 = 1;
     pub const STOPPING: u8 = 2;
@@ -130,6 +138,10 @@ mod tests {
         assert_eq!(h.quantile_ns(0.99), 99_000);
         assert_eq!(h.max_ns(), 99_500);
         h.record(7_000_000_000);
-        assert_eq!(h.quantile_ns(1.0), 7_000_000_000, "overflow bucket reports the maximum");
+        assert_eq!(
+            h.quantile_ns(1.0),
+            7_000_000_000,
+            "overflow bucket reports the maximum"
+        );
     }
 }

@@ -1,7 +1,10 @@
 //! `rtmaster status` and `rtmaster stop`: ask the running daemon over its status service.
 
 use rtmaster_shared::bus::services;
-use rtmaster_shared::bus::{AlState, Cia402State, ClockMode, ServiceNames, StatusCommand, StatusReply, StatusRequest, read_fixed_str, AL_ERROR_FLAG};
+use rtmaster_shared::bus::{
+    AL_ERROR_FLAG, AlState, Cia402State, ClockMode, ServiceNames, StatusCommand, StatusReply,
+    StatusRequest, read_fixed_str,
+};
 use rtmaster_shared::config::Config;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -19,13 +22,23 @@ pub struct StatusArgs {
     pub raw: bool,
 }
 
-pub fn request(names: &ServiceNames, cmd: StatusCommand, timeout: Duration) -> Result<StatusReply, String> {
+pub fn request(
+    names: &ServiceNames,
+    cmd: StatusCommand,
+    timeout: Duration,
+) -> Result<StatusReply, String> {
     let node = services::node(&format!("{}-client-{}", names.prefix, std::process::id()))?;
     let svc = services::master_status(&node, &names.master_status(), false)
         .map_err(|_| format!("no rtmaster daemon is running on prefix {:?}", names.prefix))?;
-    let client = svc.client_builder().create().map_err(|e| format!("status client: {e:?}"))?;
+    let client = svc
+        .client_builder()
+        .create()
+        .map_err(|e| format!("status client: {e:?}"))?;
     let pending = client
-        .send_copy(StatusRequest { command: cmd as u8, _pad: [0; 7] })
+        .send_copy(StatusRequest {
+            command: cmd as u8,
+            _pad: [0; 7],
+        })
         .map_err(|e| format!("status request: {e:?}"))?;
     let start = Instant::now();
     loop {
@@ -33,7 +46,10 @@ pub fn request(names: &ServiceNames, cmd: StatusCommand, timeout: Duration) -> R
             return Ok(*r.payload());
         }
         if start.elapsed() > timeout {
-            return Err(format!("the daemon on prefix {:?} did not answer within {timeout:?}", names.prefix));
+            return Err(format!(
+                "the daemon on prefix {:?} did not answer within {timeout:?}",
+                names.prefix
+            ));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -41,7 +57,9 @@ pub fn request(names: &ServiceNames, cmd: StatusCommand, timeout: Duration) -> R
 
 fn names_of(args: &StatusArgs) -> Result<ServiceNames, String> {
     let cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
-    Ok(ServiceNames::new(args.prefix.as_deref().unwrap_or(&cfg.bus.service_prefix)))
+    Ok(ServiceNames::new(
+        args.prefix.as_deref().unwrap_or(&cfg.bus.service_prefix),
+    ))
 }
 
 pub fn render(r: &StatusReply) -> String {
@@ -63,14 +81,28 @@ pub fn render(r: &StatusReply) -> String {
     );
     s += &format!(
         "wake latency p50 {:.0} / p99 {:.0} / max {:.0} µs; round trip p50 {:.0} / p99 {:.0} / max {:.0} µs\n",
-        us(r.latency_p50_ns), us(r.latency_p99_ns), us(r.latency_max_ns),
-        us(r.round_trip_p50_ns), us(r.round_trip_p99_ns), us(r.round_trip_max_ns)
+        us(r.latency_p50_ns),
+        us(r.latency_p99_ns),
+        us(r.latency_max_ns),
+        us(r.round_trip_p50_ns),
+        us(r.round_trip_p99_ns),
+        us(r.round_trip_max_ns)
     );
     s += &format!("log: {}\n", read_fixed_str(&r.log_path));
-    s += &format!("{:<16} {:<12} {:<24} {:>6} {:>6} {:>6} {:>8} {:>6} {:>6} {:>8}\n", "joint", "AL", "CiA 402", "ALcode", "error", "miss", "missTot", "lost", "recov", "rejected");
+    s += &format!(
+        "{:<16} {:<12} {:<24} {:>6} {:>6} {:>6} {:>8} {:>6} {:>6} {:>8}\n",
+        "joint", "AL", "CiA 402", "ALcode", "error", "miss", "missTot", "lost", "recov", "rejected"
+    );
     for j in &r.joints[..r.joint_count as usize] {
         let al = AlState::from_u8(j.al_state).map_or("?", |a| a.as_str());
-        let al = format!("{al}{}", if j.al_state & AL_ERROR_FLAG != 0 { "+ERR" } else { "" });
+        let al = format!(
+            "{al}{}",
+            if j.al_state & AL_ERROR_FLAG != 0 {
+                "+ERR"
+            } else {
+                ""
+            }
+        );
         s += &format!(
             "{:<16} {:<12} {:<24} 0x{:04X} 0x{:04X} {:>6} {:>8} {:>6} {:>6} {:>8}{}\n",
             read_fixed_str(&j.name),
@@ -90,9 +122,20 @@ pub fn render(r: &StatusReply) -> String {
 }
 
 pub fn status_main(args: StatusArgs) -> Result<(), String> {
-    let r = request(&names_of(&args)?, StatusCommand::Status, Duration::from_secs(2))?;
+    let r = request(
+        &names_of(&args)?,
+        StatusCommand::Status,
+        Duration::from_secs(2),
+    )?;
     if args.raw {
-        println!("pid={} phase={} cycle={} wkc_complete={} missed={}", r.pid, r.phase_str(), r.cycle, r.wkc_complete, r.missed_deadlines);
+        println!(
+            "pid={} phase={} cycle={} wkc_complete={} missed={}",
+            r.pid,
+            r.phase_str(),
+            r.cycle,
+            r.wkc_complete,
+            r.missed_deadlines
+        );
         for j in &r.joints[..r.joint_count as usize] {
             println!(
                 "joint={} al=0x{:02X} cia={} lost={} lost_events={} recoveries={} misses={}",
@@ -112,7 +155,14 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
 }
 
 pub fn stop_main(args: StatusArgs) -> Result<(), String> {
-    let r = request(&names_of(&args)?, StatusCommand::Stop, Duration::from_secs(2))?;
-    println!("stop requested: rtmaster pid {} at cycle {}", r.pid, r.cycle);
+    let r = request(
+        &names_of(&args)?,
+        StatusCommand::Stop,
+        Duration::from_secs(2),
+    )?;
+    println!(
+        "stop requested: rtmaster pid {} at cycle {}",
+        r.pid, r.cycle
+    );
     Ok(())
 }

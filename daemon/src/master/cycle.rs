@@ -4,16 +4,26 @@
 //! Everything is allocated before the first cycle; the loop itself only reads the clock, sleeps,
 //! and exchanges samples and events over iceoryx2.
 
+// Joint state lives in parallel fixed-size arrays indexed by bus order; index loops read best here.
+#![allow(clippy::needless_range_loop)]
+
 use super::alloc_probe::{self, AllocCount};
 use super::board::{Board, identity, phase};
 use super::joints::{JointTrack, Seen, Want};
 use super::ports::Ports;
 use super::sink::LogSink;
 use rtmaster_shared::bus::wait::{self, FdWait};
-use rtmaster_shared::bus::{ClockMode, FrameHeader, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, RxPdo, torque_to_increments};
-use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG, LostJointReaction, MAX_JOINTS};
+use rtmaster_shared::bus::{
+    ClockMode, FrameHeader, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, RxPdo,
+    torque_to_increments,
+};
+use rtmaster_shared::config::{
+    Config, ControllerKind, JOINTS_PER_LEG, LostJointReaction, MAX_JOINTS,
+};
 use rtmaster_shared::control::ControllerBank;
-use rtmaster_shared::record::{CycleRecord, EventKind, EventLevel, EventRecord, NO_JOINT, WkcVerdict};
+use rtmaster_shared::record::{
+    CycleRecord, EventKind, EventLevel, EventRecord, NO_JOINT, WkcVerdict,
+};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Cycles of INIT requests at the start of a session (clears what a previous master left).
@@ -44,8 +54,24 @@ pub struct RtOutcome {
     pub control_wall_ns: u64,
 }
 
-fn event(cycle: u64, scheduled_ns: u64, level: EventLevel, kind: EventKind, joint: u8, value: f64, value2: f64) -> EventRecord {
-    EventRecord { cycle, scheduled_ns, level, kind, joint, value, value2 }
+fn event(
+    cycle: u64,
+    scheduled_ns: u64,
+    level: EventLevel,
+    kind: EventKind,
+    joint: u8,
+    value: f64,
+    value2: f64,
+) -> EventRecord {
+    EventRecord {
+        cycle,
+        scheduled_ns,
+        level,
+        kind,
+        joint,
+        value,
+        value2,
+    }
 }
 
 /// Why start-up has not finished: every joint not ready, with its states.
@@ -102,7 +128,12 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut counts = [0i32; MAX_JOINTS];
     let mut torque = [0.0f64; MAX_JOINTS];
     let mut frames = [LegFrame::default(); rtmaster_shared::config::MAX_LEGS];
-    let mut record = CycleRecord { joint_count: n as u8, wkc_expected: n as u16, controller: p.kind as u8, ..Default::default() };
+    let mut record = CycleRecord {
+        joint_count: n as u8,
+        wkc_expected: n as u16,
+        controller: p.kind as u8,
+        ..Default::default()
+    };
     let mut k0: Option<u64> = None;
     let mut stop_at: Option<u64> = None;
     let mut quick_stop = false;
@@ -132,14 +163,26 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 k += skipped;
                 missed_total += skipped;
                 board.missed_deadlines.store(missed_total, Relaxed);
-                let _ = sink.push_event(&event(k, k * period, EventLevel::Warn, EventKind::DeadlineMissed, NO_JOINT, skipped as f64, late as f64));
+                let _ = sink.push_event(&event(
+                    k,
+                    k * period,
+                    EventLevel::Warn,
+                    EventKind::DeadlineMissed,
+                    NO_JOINT,
+                    skipped as f64,
+                    late as f64,
+                ));
                 wake = wait::monotonic_ns();
                 late = wake.saturating_sub(t0 + k * period);
             }
             board.latency.record(late);
             (wake, late as i64)
         };
-        let sync_time_ns = if lockstep { k * period } else { t0 + k * period };
+        let sync_time_ns = if lockstep {
+            k * period
+        } else {
+            t0 + k * period
+        };
 
         // ---- 1. replies to frame k−1
         for j in 0..n {
@@ -166,7 +209,11 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 continue_pacing = true;
                 break;
             }
-            let all_in = (0..n).all(|j| !ever[j] || tracks[j].lost || newest[j].is_some_and(|r| Some(r.tx.cycle) == last_sent_cycle));
+            let all_in = (0..n).all(|j| {
+                !ever[j]
+                    || tracks[j].lost
+                    || newest[j].is_some_and(|r| Some(r.tx.cycle) == last_sent_cycle)
+            });
             if all_in {
                 break;
             }
@@ -203,17 +250,44 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                         && ever[j]
                     {
                         jb.recoveries.fetch_add(1, Relaxed);
-                        let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::JointRecovered, j as u8, lost_for as f64, 0.0));
+                        let _ = sink.push_event(&event(
+                            k,
+                            k * period,
+                            EventLevel::Info,
+                            EventKind::JointRecovered,
+                            j as u8,
+                            lost_for as f64,
+                            0.0,
+                        ));
                     }
                     ever[j] = true;
                 }
                 Seen::BecameLost if ever[j] => {
                     jb.lost_events.fetch_add(1, Relaxed);
                     jb.identity.store(identity::UNKNOWN, Relaxed);
-                    let _ = sink.push_event(&event(k, k * period, EventLevel::Error, EventKind::JointLost, j as u8, lost_after as f64, 0.0));
-                    if k0.is_some() && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers && !quick_stop {
+                    let _ = sink.push_event(&event(
+                        k,
+                        k * period,
+                        EventLevel::Error,
+                        EventKind::JointLost,
+                        j as u8,
+                        lost_after as f64,
+                        0.0,
+                    ));
+                    if k0.is_some()
+                        && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
+                        && !quick_stop
+                    {
                         quick_stop = true;
-                        let _ = sink.push_event(&event(k, k * period, EventLevel::Warn, EventKind::QuickStop, j as u8, 0.0, 0.0));
+                        let _ = sink.push_event(&event(
+                            k,
+                            k * period,
+                            EventLevel::Warn,
+                            EventKind::QuickStop,
+                            j as u8,
+                            0.0,
+                            0.0,
+                        ));
                     }
                 }
                 _ => {}
@@ -233,7 +307,9 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         // ---- 2. decide: start-up walk, control, quick stop, shutdown
         for j in 0..n {
             let id = &board.joints[j].identity;
-            if tracks[j].al() == Some(rtmaster_shared::bus::AlState::PreOp) && id.load(Relaxed) == identity::UNKNOWN {
+            if tracks[j].al() == Some(rtmaster_shared::bus::AlState::PreOp)
+                && id.load(Relaxed) == identity::UNKNOWN
+            {
                 id.store(identity::REQUESTED, Relaxed);
             }
         }
@@ -266,15 +342,27 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             k0 = Some(k);
             control_started_ns = wake;
             board.phase.store(phase::RUNNING, Relaxed);
-            let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::RunStarted, NO_JOINT, period as f64, 0.0));
+            let _ = sink.push_event(&event(
+                k,
+                k * period,
+                EventLevel::Info,
+                EventKind::RunStarted,
+                NO_JOINT,
+                period as f64,
+                0.0,
+            ));
             wants[..n].fill(Want::Go);
             control_k = Some(0);
         } else {
             wants[..n].fill(Want::Ready);
-            let mismatch = (0..n).any(|j| board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
+            let mismatch =
+                (0..n).any(|j| board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
             if mismatch || wake - started_ns > STARTUP_TIMEOUT_NS {
                 if !mismatch {
-                    out.error = Some(format!("start-up timed out: {}", startup_hint(cfg, &tracks, board)));
+                    out.error = Some(format!(
+                        "start-up timed out: {}",
+                        startup_hint(cfg, &tracks, board)
+                    ));
                 }
                 stop_at = Some(k + SHUTDOWN_CYCLES);
                 board.phase.store(phase::STOPPING, Relaxed);
@@ -292,7 +380,15 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 }
             }
             if let Err(f) = bank.step(kc, &counts[..n], &mut torque[..n], &mut record.joints[..n]) {
-                let _ = sink.push_event(&event(k, k * period, EventLevel::Error, EventKind::ControllerFault, f.joint as u8, f.value, 0.0));
+                let _ = sink.push_event(&event(
+                    k,
+                    k * period,
+                    EventLevel::Error,
+                    EventKind::ControllerFault,
+                    f.joint as u8,
+                    f.value,
+                    0.0,
+                ));
                 out.error = Some(format!("controller fault: {f}"));
                 stop_at = Some(k + SHUTDOWN_CYCLES);
                 board.phase.store(phase::STOPPING, Relaxed);
@@ -317,7 +413,15 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 out.control_wall_ns = wake - control_started_ns;
                 stop_at = Some(k + SHUTDOWN_CYCLES);
                 board.phase.store(phase::STOPPING, Relaxed);
-                let _ = sink.push_event(&event(k, k * period, EventLevel::Info, EventKind::RunFinished, NO_JOINT, (kc + 1) as f64, 0.0));
+                let _ = sink.push_event(&event(
+                    k,
+                    k * period,
+                    EventLevel::Info,
+                    EventKind::RunFinished,
+                    NO_JOINT,
+                    (kc + 1) as f64,
+                    0.0,
+                ));
             }
         } else {
             torque[..n].fill(0.0);
@@ -325,10 +429,21 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         }
 
         // ---- 3. send frame k per leg, wake the joints
-        let header = FrameHeader { master_id: p.master_id, cycle: k, sync_time_ns, period_ns: period, clock: p.clock as u8, leg_index: 0, _pad: [0; 6] };
+        let header = FrameHeader {
+            master_id: p.master_id,
+            cycle: k,
+            sync_time_ns,
+            period_ns: period,
+            clock: p.clock as u8,
+            leg_index: 0,
+            _pad: [0; 6],
+        };
         for leg in 0..legs {
             let f = &mut frames[leg];
-            f.header = FrameHeader { leg_index: leg as u8, ..header };
+            f.header = FrameHeader {
+                leg_index: leg as u8,
+                ..header
+            };
             for s in 0..JOINTS_PER_LEG {
                 let j = leg * JOINTS_PER_LEG + s;
                 let id = board.joints[j].identity.load(Relaxed);
@@ -339,7 +454,11 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                     controlword,
                     modes_of_operation: MODE_CYCLIC_SYNC_TORQUE,
                     requested_al_state: al,
-                    target_torque_inc: if torque_on[j] { torque_to_increments(torque[j], res) } else { 0 },
+                    target_torque_inc: if torque_on[j] {
+                        torque_to_increments(torque[j], res)
+                    } else {
+                        0
+                    },
                 };
             }
             ports.send_frame(leg, f);
@@ -366,7 +485,8 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 *d = Default::default();
             }
             let tx = t.last.unwrap_or_default();
-            d.torque_actual_nm = rtmaster_shared::bus::increments_to_torque(tx.torque_actual_inc, res);
+            d.torque_actual_nm =
+                rtmaster_shared::bus::increments_to_torque(tx.torque_actual_inc, res);
             d.position_counts = tx.position_actual_inc;
             d.statusword = tx.statusword;
             d.al_status_code = tx.al_status_code;
@@ -381,7 +501,8 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             jb.consecutive_misses.store(d.consecutive_misses, Relaxed);
             jb.lost.store(t.lost, Relaxed);
             jb.misses_total.store(t.misses_total, Relaxed);
-            jb.position_counts.store(tx.position_actual_inc as u32 as u64, Relaxed);
+            jb.position_counts
+                .store(tx.position_actual_inc as u32 as u64, Relaxed);
             if let Some(r) = t.last_reply {
                 jb.rejected_frames.store(r.rejects.total(), Relaxed);
             }

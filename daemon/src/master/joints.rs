@@ -2,7 +2,9 @@
 //! walks it through AL INIT → PRE-OP → SAFE-OP → OP and CiA 402 to "operation enabled" (or back).
 
 use super::board::identity;
-use rtmaster_shared::bus::{AL_ACK_FLAG, AL_ERROR_FLAG, AlState, Cia402State, JointReply, TxPdo, controlword as cw};
+use rtmaster_shared::bus::{
+    AL_ACK_FLAG, AL_ERROR_FLAG, AlState, Cia402State, JointReply, TxPdo, controlword as cw,
+};
 
 /// What the master wants from a joint this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,7 +48,13 @@ impl JointTrack {
     /// `reply`: the newest reply of our session, if any arrived since last cycle. It counts for the
     /// working counter only if it answers the previous frame, `expected` (k − 1, or older when the
     /// master itself overran and skipped deadlines: its own lateness is no joint's miss).
-    pub fn observe(&mut self, reply: Option<&JointReply>, k: u64, expected: Option<u64>, lost_after: u32) -> Seen {
+    pub fn observe(
+        &mut self,
+        reply: Option<&JointReply>,
+        k: u64,
+        expected: Option<u64>,
+        lost_after: u32,
+    ) -> Seen {
         if let Some(r) = reply {
             self.last = Some(r.tx);
             self.last_reply = Some(*r);
@@ -77,7 +85,9 @@ impl JointTrack {
         self.last.is_some_and(|t| t.al_state & AL_ERROR_FLAG != 0)
     }
     pub fn cia(&self) -> Cia402State {
-        self.last.map_or(Cia402State::NotReadyToSwitchOn, |t| Cia402State::from_statusword(t.statusword))
+        self.last.map_or(Cia402State::NotReadyToSwitchOn, |t| {
+            Cia402State::from_statusword(t.statusword)
+        })
     }
     /// In OP without error and "switched on" or better: can be enabled this cycle.
     pub fn ready(&self) -> bool {
@@ -86,11 +96,17 @@ impl JointTrack {
             && !self.al_error()
             && matches!(
                 self.cia(),
-                Cia402State::SwitchedOn | Cia402State::OperationEnabled | Cia402State::QuickStopActive
+                Cia402State::SwitchedOn
+                    | Cia402State::OperationEnabled
+                    | Cia402State::QuickStopActive
             )
     }
+    #[cfg(test)]
     pub fn enabled(&self) -> bool {
-        !self.lost && self.al() == Some(AlState::Op) && !self.al_error() && self.cia() == Cia402State::OperationEnabled
+        !self.lost
+            && self.al() == Some(AlState::Op)
+            && !self.al_error()
+            && self.cia() == Cia402State::OperationEnabled
     }
 
     /// (controlword, AL control) for this cycle. `identity_state`: the supervisor's mailbox check.
@@ -106,7 +122,10 @@ impl JointTrack {
         }
         let al = self.al().unwrap_or(AlState::Init);
         if want == Want::Shutdown {
-            return (cw::DISABLE_VOLTAGE, AlState::SafeOp.min(al).max(AlState::Init) as u8 | AL_ACK_FLAG);
+            return (
+                cw::DISABLE_VOLTAGE,
+                AlState::SafeOp.min(al).max(AlState::Init) as u8 | AL_ACK_FLAG,
+            );
         }
         if self.al_error() {
             // Acknowledge, staying where the joint is; the walk continues next cycle.
@@ -114,7 +133,9 @@ impl JointTrack {
         }
         match al {
             AlState::Init => (cw::DISABLE_VOLTAGE, AlState::PreOp as u8),
-            AlState::PreOp if identity_state == identity::OK => (cw::DISABLE_VOLTAGE, AlState::SafeOp as u8),
+            AlState::PreOp if identity_state == identity::OK => {
+                (cw::DISABLE_VOLTAGE, AlState::SafeOp as u8)
+            }
             AlState::PreOp => (cw::DISABLE_VOLTAGE, AlState::PreOp as u8),
             AlState::SafeOp => (cw::DISABLE_VOLTAGE, AlState::Op as u8),
             AlState::Op => (self.cia_command(want), AlState::Op as u8),
@@ -153,13 +174,23 @@ mod tests {
         let mut al = AlMachine::new();
         let mut cia = Cia402::new();
         let mut t = JointTrack::default();
-        let mut reply = |al: &AlMachine, cia: &Cia402, k: u64| JointReply {
+        let reply = |al: &AlMachine, cia: &Cia402, k: u64| JointReply {
             master_id: 1,
-            tx: TxPdo { cycle: k, statusword: cia.statusword(), al_state: al.register(), ..Default::default() },
+            tx: TxPdo {
+                cycle: k,
+                statusword: cia.statusword(),
+                al_state: al.register(),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let _ = (FrameHeader::default(), RxPdo::default());
-        let mut run = |t: &mut JointTrack, al: &mut AlMachine, cia: &mut Cia402, want: Want, k0: u64, n: u64| {
+        let run = |t: &mut JointTrack,
+                   al: &mut AlMachine,
+                   cia: &mut Cia402,
+                   want: Want,
+                   k0: u64,
+                   n: u64| {
             for k in k0..k0 + n {
                 let (c, a) = t.command(want, identity::OK);
                 al.request(a);
@@ -181,7 +212,12 @@ mod tests {
         al.fault(al_code::SM_WATCHDOG);
         cia.fault(error_code::COMMUNICATION_WATCHDOG);
         run(&mut t, &mut al, &mut cia, Want::Go, 13, 12);
-        assert!(t.enabled(), "acknowledged, reset and re-enabled: {:?} {:?}", al, cia.state());
+        assert!(
+            t.enabled(),
+            "acknowledged, reset and re-enabled: {:?} {:?}",
+            al,
+            cia.state()
+        );
         run(&mut t, &mut al, &mut cia, Want::QuickStop, 25, 1);
         assert_eq!(cia.state(), Cia402State::QuickStopActive);
         run(&mut t, &mut al, &mut cia, Want::Go, 26, 1);
@@ -194,19 +230,44 @@ mod tests {
     #[test]
     fn preop_waits_for_the_identity_check() {
         let mut t = JointTrack::default();
-        let r = JointReply { tx: TxPdo { al_state: AlState::PreOp as u8, ..Default::default() }, ..Default::default() };
+        let r = JointReply {
+            tx: TxPdo {
+                al_state: AlState::PreOp as u8,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         t.observe(Some(&r), 1, Some(0), 3);
-        assert_eq!(t.command(Want::Ready, identity::REQUESTED).1, AlState::PreOp as u8);
-        assert_eq!(t.command(Want::Ready, identity::MISMATCH).1, AlState::PreOp as u8);
-        assert_eq!(t.command(Want::Ready, identity::OK).1, AlState::SafeOp as u8);
+        assert_eq!(
+            t.command(Want::Ready, identity::REQUESTED).1,
+            AlState::PreOp as u8
+        );
+        assert_eq!(
+            t.command(Want::Ready, identity::MISMATCH).1,
+            AlState::PreOp as u8
+        );
+        assert_eq!(
+            t.command(Want::Ready, identity::OK).1,
+            AlState::SafeOp as u8
+        );
     }
 
     #[test]
     fn only_replies_to_the_previous_frame_count_and_loss_needs_n_misses() {
         let mut t = JointTrack::default();
-        let r = |c| JointReply { tx: TxPdo { cycle: c, ..Default::default() }, ..Default::default() };
+        let r = |c| JointReply {
+            tx: TxPdo {
+                cycle: c,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         assert_eq!(t.observe(Some(&r(4)), 5, Some(4), 3), Seen::Answered);
-        assert_eq!(t.observe(Some(&r(4)), 6, Some(5), 3), Seen::Missed, "an old reply is no answer");
+        assert_eq!(
+            t.observe(Some(&r(4)), 6, Some(5), 3),
+            Seen::Missed,
+            "an old reply is no answer"
+        );
         assert_eq!(t.observe(None, 7, Some(6), 3), Seen::Missed);
         assert_eq!(t.observe(None, 8, Some(7), 3), Seen::BecameLost);
         assert!(t.lost);

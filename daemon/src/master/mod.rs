@@ -81,7 +81,9 @@ impl Args {
         }
         if let Some(d) = self.duration {
             if !(d > 0.0 && d.is_finite()) {
-                return Err(format!("--duration {d}: must be a positive number of seconds"));
+                return Err(format!(
+                    "--duration {d}: must be a positive number of seconds"
+                ));
             }
             cfg.cycle.duration_s = d;
         }
@@ -165,13 +167,21 @@ impl RunSummary {
         if self.clock == ClockMode::Realtime {
             s += &format!(
                 "wake latency p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs; reply round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs\n",
-                us(self.latency_ns[0]), us(self.latency_ns[1]), us(self.latency_ns[2]), us(self.latency_ns[3]),
-                us(self.round_trip_ns[0]), us(self.round_trip_ns[1]), us(self.round_trip_ns[2]), us(self.round_trip_ns[3])
+                us(self.latency_ns[0]),
+                us(self.latency_ns[1]),
+                us(self.latency_ns[2]),
+                us(self.latency_ns[3]),
+                us(self.round_trip_ns[0]),
+                us(self.round_trip_ns[1]),
+                us(self.round_trip_ns[2]),
+                us(self.round_trip_ns[3])
             );
         }
         s += &format!(
             "cycle compute (wake → frames sent) p50 {:.1} / p99 {:.1} / max {:.1} µs\n",
-            us(self.compute_ns[0]), us(self.compute_ns[1]), us(self.compute_ns[2])
+            us(self.compute_ns[0]),
+            us(self.compute_ns[1]),
+            us(self.compute_ns[2])
         );
         s += &format!(
             "steady-state loop over {} cycles: {} allocator calls; {} small allocations iceoryx2 made per loan were served from the preallocated stash\n",
@@ -211,13 +221,27 @@ fn master_id() -> u64 {
 }
 
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
-pub fn start(cfg: Config, kind: ControllerKind, clock: ClockMode, csv: Option<PathBuf>) -> Result<Running, String> {
+pub fn start(
+    cfg: Config,
+    kind: ControllerKind,
+    clock: ClockMode,
+    csv: Option<PathBuf>,
+) -> Result<Running, String> {
     rt::install_signal_handlers();
     let board = Arc::new(Board::default());
     let id = master_id();
     board.master_id.store(id, Relaxed);
-    let log_path = if cfg.log.enabled { format!("{} (MCAP logger not wired yet)", cfg.log.dir) } else { "disabled".into() };
-    let info = supervisor::RunInfo { clock: clock as u8, controller: kind as u8, period_ns: cfg.cycle.period_ns, log_path: log_path.clone() };
+    let log_path = if cfg.log.enabled {
+        format!("{} (MCAP logger not wired yet)", cfg.log.dir)
+    } else {
+        "disabled".into()
+    };
+    let info = supervisor::RunInfo {
+        clock: clock as u8,
+        controller: kind as u8,
+        period_ns: cfg.cycle.period_ns,
+        log_path: log_path.clone(),
+    };
     let sup = supervisor::start(&cfg, board.clone(), info)?;
     let (mut sink, drain) = sink::start(&cfg, kind, board.clone(), csv, cfg.cycle_count());
     let b = board.clone();
@@ -229,7 +253,12 @@ pub fn start(cfg: Config, kind: ControllerKind, clock: ClockMode, csv: Option<Pa
             for r in &refused {
                 eprintln!("rtmaster: warning: real-time setting refused, carrying on: {r}");
             }
-            let params = cycle::RunParams { cfg: cfg.clone(), kind, clock, master_id: id };
+            let params = cycle::RunParams {
+                cfg: cfg.clone(),
+                kind,
+                clock,
+                master_id: id,
+            };
             let mut out = cycle::run(&params, &b, &mut sink);
             b.phase.store(board::phase::FINISHED, Relaxed);
             let drained = drain.finish();
@@ -243,7 +272,14 @@ pub fn start(cfg: Config, kind: ControllerKind, clock: ClockMode, csv: Option<Pa
             if let Some(e) = drained.trace_error {
                 out.error.get_or_insert(format!("trace: {e}"));
             }
-            let q = |h: &board::Histogram| [h.quantile_ns(0.5), h.quantile_ns(0.99), h.quantile_ns(0.999), h.max_ns()];
+            let q = |h: &board::Histogram| {
+                [
+                    h.quantile_ns(0.5),
+                    h.quantile_ns(0.99),
+                    h.quantile_ns(0.999),
+                    h.max_ns(),
+                ]
+            };
             RunSummary {
                 completed: out.completed && out.error.is_none(),
                 error: out.error,
@@ -254,11 +290,19 @@ pub fn start(cfg: Config, kind: ControllerKind, clock: ClockMode, csv: Option<Pa
                 period_ns: cfg.cycle.period_ns,
                 wall_s: out.wall_ns as f64 * 1e-9,
                 control_wall_s: out.control_wall_ns as f64 * 1e-9,
-                wkc: [b.wkc_complete.load(Relaxed), b.wkc_incomplete.load(Relaxed), b.wkc_zero.load(Relaxed)],
+                wkc: [
+                    b.wkc_complete.load(Relaxed),
+                    b.wkc_incomplete.load(Relaxed),
+                    b.wkc_zero.load(Relaxed),
+                ],
                 missed_deadlines: b.missed_deadlines.load(Relaxed),
                 latency_ns: q(&b.latency),
                 round_trip_ns: q(&b.round_trip),
-                compute_ns: [b.compute.quantile_ns(0.5), b.compute.quantile_ns(0.99), b.compute.max_ns()],
+                compute_ns: [
+                    b.compute.quantile_ns(0.5),
+                    b.compute.quantile_ns(0.99),
+                    b.compute.max_ns(),
+                ],
                 log_drops: b.log_drops.load(Relaxed),
                 alloc_stash_hits: out.alloc.stash_hits,
                 alloc_system_calls: out.alloc.system_calls,
@@ -276,7 +320,11 @@ pub fn main(args: Args) -> Result<(), String> {
     let (cfg, kind, clock) = args.configure()?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let running = start(cfg, kind, clock, args.csv.clone())?;
-    eprintln!("rtmaster: daemon running on prefix {prefix:?} ({} clock, {})", clock.as_str(), kind.as_str());
+    eprintln!(
+        "rtmaster: daemon running on prefix {prefix:?} ({} clock, {})",
+        clock.as_str(),
+        kind.as_str()
+    );
     let s = running.wait();
     print!("{}", s.render_timing());
     match (s.completed, s.error) {

@@ -42,9 +42,21 @@ impl Ports {
         for leg in &cfg.legs {
             let f = services::leg_frame(&node, &names.leg_frame(&leg.name), Role::Owner)?;
             let e = services::wake_event(&node, &names.leg_frame_event(&leg.name), Role::Owner)?;
-            physics.push(services::leg_physics(&node, &names.leg_physics(&leg.name), Role::Owner)?);
-            frame_pubs.push(f.publisher_builder().create().map_err(|x| err("frame publisher", &x))?);
-            frame_notifiers.push(e.notifier_builder().create().map_err(|x| err("frame notifier", &x))?);
+            physics.push(services::leg_physics(
+                &node,
+                &names.leg_physics(&leg.name),
+                Role::Owner,
+            )?);
+            frame_pubs.push(
+                f.publisher_builder()
+                    .create()
+                    .map_err(|x| err("frame publisher", &x))?,
+            );
+            frame_notifiers.push(
+                e.notifier_builder()
+                    .create()
+                    .map_err(|x| err("frame notifier", &x))?,
+            );
             frames.push(f);
             frame_events.push(e);
         }
@@ -52,11 +64,18 @@ impl Ports {
         let mut reply_subs = Vec::new();
         for joint in cfg.joint_names() {
             let r = services::joint_reply(&node, &names.joint_reply(joint), Role::Owner)?;
-            reply_subs.push(r.subscriber_builder().create().map_err(|x| err("reply subscriber", &x))?);
+            reply_subs.push(
+                r.subscriber_builder()
+                    .create()
+                    .map_err(|x| err("reply subscriber", &x))?,
+            );
             replies.push(r);
         }
         let reply_event = services::wake_event(&node, &names.reply_event(), Role::Owner)?;
-        let reply_listener = reply_event.listener_builder().create().map_err(|x| err("reply listener", &x))?;
+        let reply_listener = reply_event
+            .listener_builder()
+            .create()
+            .map_err(|x| err("reply listener", &x))?;
         // SAFETY: only polled; the listener lives as long as `Ports`.
         let reply_fd = unsafe { reply_listener.file_descriptor().native_handle() };
         Ok(Ports {

@@ -36,15 +36,23 @@ pub fn setup_thread(priority: u8, cpu: usize, lock_memory: bool) -> Vec<String> 
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             libc::CPU_SET(cpu, &mut set);
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                refused.push(format!("CPU affinity {cpu}: {}", std::io::Error::last_os_error()));
+                refused.push(format!(
+                    "CPU affinity {cpu}: {}",
+                    std::io::Error::last_os_error()
+                ));
             }
         } else {
             refused.push(format!("CPU affinity {cpu}: only {ncpu} CPU(s) online"));
         }
-        let param = libc::sched_param { sched_priority: priority as i32 };
+        let param = libc::sched_param {
+            sched_priority: priority as i32,
+        };
         let rc = libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param);
         if rc != 0 {
-            refused.push(format!("SCHED_FIFO {priority}: {}", std::io::Error::from_raw_os_error(rc)));
+            refused.push(format!(
+                "SCHED_FIFO {priority}: {}",
+                std::io::Error::from_raw_os_error(rc)
+            ));
         }
         if lock_memory && libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
             refused.push(format!("mlockall: {}", std::io::Error::last_os_error()));

@@ -53,10 +53,19 @@ impl Drain {
 }
 
 /// Start the queues and their drain thread. `csv`: write the control cycles' trace there.
-pub fn start(cfg: &Config, kind: ControllerKind, board: Arc<Board>, csv: Option<PathBuf>, total_control_cycles: u64) -> (QueueSink, Drain) {
+pub fn start(
+    cfg: &Config,
+    kind: ControllerKind,
+    board: Arc<Board>,
+    csv: Option<PathBuf>,
+    total_control_cycles: u64,
+) -> (QueueSink, Drain) {
     let cycles = Arc::new(ArrayQueue::new(cfg.log.queue_capacity_cycles.max(16)));
     let events = Arc::new(ArrayQueue::new(1024));
-    let sink = QueueSink { cycles: cycles.clone(), events: events.clone() };
+    let sink = QueueSink {
+        cycles: cycles.clone(),
+        events: events.clone(),
+    };
     let names: Vec<String> = cfg.joint_names().map(String::from).collect();
     let period_s = cfg.period_s();
     let thread = std::thread::Builder::new()
@@ -114,7 +123,14 @@ pub fn start(cfg: &Config, kind: ControllerKind, board: Arc<Board>, csv: Option<
                     if let Some(w) = w.as_mut() {
                         let _ = write!(w, "{},{},{:.6}", kind.as_str(), kc, kc as f64 * period_s);
                         for j in r.joints() {
-                            for v in [j.q_des_rad, j.q_meas_rad, j.error_rad, j.torque_cmd_nm, j.gain_kgm2, j.sliding] {
+                            for v in [
+                                j.q_des_rad,
+                                j.q_meas_rad,
+                                j.error_rad,
+                                j.torque_cmd_nm,
+                                j.gain_kgm2,
+                                j.sliding,
+                            ] {
                                 let _ = write!(w, ",{v:e}");
                             }
                         }
@@ -133,7 +149,11 @@ pub fn start(cfg: &Config, kind: ControllerKind, board: Arc<Board>, csv: Option<
             {
                 trace_error = Some(e.to_string());
             }
-            DrainResult { table: acc.finish(&names), events: evs, trace_error }
+            DrainResult {
+                table: acc.finish(&names),
+                events: evs,
+                trace_error,
+            }
         })
         .expect("spawn log drain");
     (sink, Drain { thread })

@@ -3,10 +3,9 @@
 //! mailbox identity checks the RT thread asks for through the board.
 
 use super::board::{Board, identity, phase};
-use iceoryx2::prelude::*;
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::{
-    Cia402State, Identity, JointStatus, MailboxRequest, ServiceNames, StatusCommand, StatusReply, StatusRequest,
+    Cia402State, Identity, JointStatus, MailboxRequest, ServiceNames, StatusCommand, StatusReply,
     fixed_str, mailbox_abort,
 };
 use rtmaster_shared::config::Config;
@@ -83,10 +82,11 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
             loop {
                 for j in 0..names.len() {
                     let jb = &board.joints[j];
-                    if jb.identity.load(Relaxed) == identity::REQUESTED && pending[j].is_none() {
-                        if let Ok(p) = clients[j].send_copy(MailboxRequest::read_identity()) {
-                            pending[j] = Some((Instant::now(), p));
-                        }
+                    if jb.identity.load(Relaxed) == identity::REQUESTED
+                        && pending[j].is_none()
+                        && let Ok(p) = clients[j].send_copy(MailboxRequest::read_identity())
+                    {
+                        pending[j] = Some((Instant::now(), p));
                     }
                     let Some((since, p)) = &pending[j] else { continue };
                     match p.receive() {
