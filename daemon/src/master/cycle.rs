@@ -126,6 +126,8 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut torque_on = [false; MAX_JOINTS];
     let mut in_control = [false; MAX_JOINTS];
     let mut counts = [0i32; MAX_JOINTS];
+    // Whether each joint's count was refreshed by a reply this cycle (a stale one holds its torque).
+    let mut fresh = [false; MAX_JOINTS];
     let mut torque = [0.0f64; MAX_JOINTS];
     let mut frames = [LegFrame::default(); rtmaster_shared::config::MAX_LEGS];
     let mut record = CycleRecord {
@@ -374,12 +376,19 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         if let Some(kc) = control_k {
             for j in 0..n {
                 counts[j] = tracks[j].last.map_or(counts[j], |t| t.position_actual_inc);
+                fresh[j] = tracks[j].consecutive_misses == 0;
                 torque_on[j] = wants[j] == Want::Go && tracks[j].ready();
                 if torque_on[j] && !in_control[j] && kc > 0 {
                     bank.reset_joint(j, counts[j]);
                 }
             }
-            if let Err(f) = bank.step(kc, &counts[..n], &mut torque[..n], &mut record.joints[..n]) {
+            if let Err(f) = bank.step_fresh(
+                kc,
+                &counts[..n],
+                Some(&fresh[..n]),
+                &mut torque[..n],
+                &mut record.joints[..n],
+            ) {
                 let _ = sink.push_event(&event(
                     k,
                     k * period,

@@ -8,7 +8,7 @@ mod report_figures;
 mod run;
 
 pub use divergence::DivergenceCheck;
-pub use run::{SimOutcome, simulate};
+pub use run::{SimOutcome, simulate, simulate_with_delay};
 
 use rtmaster_shared::config::{Config, ControllerKind, GainLaw, ScenarioName, SlidingUnit};
 use std::path::PathBuf;
@@ -40,6 +40,9 @@ pub struct Args {
     /// Override the adaptation low-pass cut-off, Hz (0 = off).
     #[arg(long)]
     pub adaptation_filter_hz: Option<f64>,
+    /// Apply each new torque this long after t_k (a bus's transport delay), µs; rounded to sub-steps.
+    #[arg(long, default_value_t = 0.0)]
+    pub torque_delay_us: f64,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -137,6 +140,9 @@ pub fn main(args: Args) -> Result<(), String> {
     let started = Instant::now();
     let kinds = kinds(args.controller);
     let want_trace = args.csv.is_some();
+    let delay_substeps = (args.torque_delay_us * 1e3 / cfg.model.substep_ns as f64)
+        .round()
+        .max(0.0) as u32;
     // Each controller runs on its own thread: the runs are independent.
     let results: Vec<(SimOutcome, Vec<csv::TraceRow>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = kinds
@@ -145,11 +151,12 @@ pub fn main(args: Args) -> Result<(), String> {
                 let cfg = &cfg;
                 scope.spawn(move || {
                     let mut trace = Vec::new();
-                    let outcome = simulate(cfg, kind, &check, &mut |r| {
-                        if want_trace {
-                            trace.push(csv::TraceRow::from_record(r));
-                        }
-                    });
+                    let outcome =
+                        simulate_with_delay(cfg, kind, &check, delay_substeps, &mut |r| {
+                            if want_trace {
+                                trace.push(csv::TraceRow::from_record(r));
+                            }
+                        });
                     (outcome, trace)
                 })
             })

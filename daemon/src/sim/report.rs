@@ -92,12 +92,25 @@ pub fn json(cfg: &Config, outcomes: &[&SimOutcome], wall_s: f64) -> Value {
     })
 }
 
-/// The three readings of s the study compares.
-fn readings() -> [(&'static str, SlidingUnit, f64); 3] {
+/// The readings of s the study compares: (label, unit, adaptation filter Hz, gain ceiling or None for
+/// the configuration's).
+type Reading = (&'static str, SlidingUnit, f64, Option<[f64; 3]>);
+fn readings() -> [Reading; 4] {
     [
-        ("rad/s", SlidingUnit::Rad, 0.0),
-        ("deg/s raw", SlidingUnit::Deg, 0.0),
-        ("deg/s, 5 Hz adaptation filter", SlidingUnit::Deg, 5.0),
+        ("rad/s", SlidingUnit::Rad, 0.0, Some([0.0; 3])),
+        ("deg/s raw", SlidingUnit::Deg, 0.0, Some([0.0; 3])),
+        (
+            "deg/s, 5 Hz adaptation filter, no ceiling",
+            SlidingUnit::Deg,
+            5.0,
+            Some([0.0; 3]),
+        ),
+        (
+            "deg/s, 5 Hz filter, default gain ceiling",
+            SlidingUnit::Deg,
+            5.0,
+            None,
+        ),
     ]
 }
 
@@ -118,10 +131,13 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
             let _ = writeln!(md, "{}.\n", cfg.scenario().description);
             let tdc = simulate(&cfg, ControllerKind::Tdc, &check, &mut |_| {});
             let mut rows = vec![("TDC".to_string(), tdc)];
-            for (label, unit, filter) in readings() {
+            for (label, unit, filter, ceiling) in readings() {
                 let mut c = cfg.clone();
                 c.controller.st_tdc.sliding_unit = unit;
                 c.controller.st_tdc.adaptation_filter_hz = filter;
+                if let Some(ceiling) = ceiling {
+                    c.controller.st_tdc.gain_ceiling_kgm2 = ceiling;
+                }
                 rows.push((
                     format!("ST-TDC, s in {label}"),
                     simulate(&c, ControllerKind::StTdc, &check, &mut |_| {}),
@@ -130,12 +146,57 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
             md.push_str(&markdown_table(&cfg, &rows));
         }
     }
+    md.push_str(&delay_study(base, &check));
     md.push_str(include_str!("report_conclusions.md"));
     md.push_str(&super::report_figures::figures(base, dir)?);
     let path = dir.join("reproduction.md");
     std::fs::write(&path, md).map_err(|e| format!("writing {}: {e}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(())
+}
+
+/// What a bus does to the result: the new torque reaches the joint some µs after t_k.
+fn delay_study(base: &Config, check: &DivergenceCheck) -> String {
+    let mut s = String::from(
+        "\n## Transport delay (scenario `paper`)\n\nThe torque computed at t_k reaches the joint d µs later \
+         (the previous one acts until then), as on a real bus; `rtmaster sim --torque-delay-us d`. \
+         The realtime daemon measures a reply round trip of ≈ 0.1 ms (p50) on this machine.\n\n\
+         | duration | delay µs | TDC r_hip / r_knee / r_ankle | ST-TDC, no ceiling | ST-TDC, default ceiling |\n|---|---|---|---|---|\n",
+    );
+    for duration in [24.0, 90.0] {
+        for delay_us in [0u32, 100, 250] {
+            let mut cfg = base.clone().with_scenario(ScenarioName::Paper);
+            cfg.cycle.duration_s = duration;
+            let sub = (f64::from(delay_us) * 1e3 / cfg.model.substep_ns as f64).round() as u32;
+            let mut free = cfg.clone();
+            free.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
+            let cell = |o: &SimOutcome| match &o.divergence {
+                Some(d) => format!("diverged at {:.1} s ({}, {})", d.time_s, d.joint, d.reason),
+                None => o
+                    .table
+                    .joints
+                    .iter()
+                    .take(3)
+                    .map(|j| format!("{:.3}", j.rms_error_mdeg))
+                    .collect::<Vec<_>>()
+                    .join(" / "),
+            };
+            let tdc =
+                super::simulate_with_delay(&cfg, ControllerKind::Tdc, check, sub, &mut |_| {});
+            let st_free =
+                super::simulate_with_delay(&free, ControllerKind::StTdc, check, sub, &mut |_| {});
+            let st =
+                super::simulate_with_delay(&cfg, ControllerKind::StTdc, check, sub, &mut |_| {});
+            let _ = writeln!(
+                s,
+                "| {duration} s | {delay_us} | {} | {} | {} |",
+                cell(&tdc),
+                cell(&st_free),
+                cell(&st)
+            );
+        }
+    }
+    s
 }
 
 fn fmt_or_div(

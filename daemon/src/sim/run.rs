@@ -31,6 +31,18 @@ pub fn simulate(
     check: &DivergenceCheck,
     sink: &mut dyn FnMut(&CycleRecord),
 ) -> SimOutcome {
+    simulate_with_delay(cfg, kind, check, 0, sink)
+}
+
+/// As [`simulate`], with each new torque reaching the joints `delay_substeps` sub-steps after t_k
+/// (the previous torque acts until then): the transport delay of a real bus, without its jitter.
+pub fn simulate_with_delay(
+    cfg: &Config,
+    kind: ControllerKind,
+    check: &DivergenceCheck,
+    delay_substeps: u32,
+    sink: &mut dyn FnMut(&CycleRecord),
+) -> SimOutcome {
     let n = cfg.joint_count();
     let legs = cfg.legs.len();
     let integrator = LegIntegrator::from_config(cfg);
@@ -49,6 +61,8 @@ pub fn simulate(
     };
     let mut counts = [0i32; MAX_JOINTS];
     let mut torque = [0.0f64; MAX_JOINTS];
+    let mut previous = [0.0f64; MAX_JOINTS];
+    let delay = delay_substeps.min(substeps);
     let mut divergence = None;
     let total = cfg.cycle_count();
     let mut k = 0;
@@ -78,8 +92,14 @@ pub fn simulate(
         for (leg, state) in states.iter_mut().enumerate() {
             let t: [f64; JOINTS_PER_LEG] =
                 std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
-            integrator.step(state, &t, substeps);
+            if delay > 0 {
+                let old: [f64; JOINTS_PER_LEG] =
+                    std::array::from_fn(|i| previous[leg * JOINTS_PER_LEG + i]);
+                integrator.step(state, &old, delay);
+            }
+            integrator.step(state, &t, substeps - delay);
         }
+        previous = torque;
         k += 1;
     }
     let names: Vec<&str> = cfg.joint_names().collect();

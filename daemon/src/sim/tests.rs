@@ -62,6 +62,7 @@ fn runaway_gain_is_reported_as_divergence_with_time_and_joint() {
     // s in deg/s from the raw velocity: δ sits far below one velocity count and the gain runs away.
     let mut cfg = Config::default_config();
     cfg.controller.st_tdc.adaptation_filter_hz = 0.0;
+    cfg.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
     cfg.cycle.duration_s = 3.0;
     let out = run(&cfg, ControllerKind::StTdc);
     let d = out.divergence.expect("the raw deg/s reading must diverge");
@@ -70,6 +71,20 @@ fn runaway_gain_is_reported_as_divergence_with_time_and_joint() {
     assert!(d.time_s > 0.0 && d.time_s < 3.0);
     assert!(cfg.find_joint(&d.joint).is_some());
     assert_eq!(out.cycles_run, d.cycle);
+}
+
+#[test]
+fn gain_ceiling_keeps_the_90_s_run_stable_where_the_paper_law_diverges() {
+    let mut cfg = Config::default_config();
+    cfg.cycle.duration_s = 90.0;
+    let capped = run(&cfg, ControllerKind::StTdc);
+    assert!(capped.divergence.is_none(), "{:?}", capped.divergence);
+    cfg.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
+    let free = run(&cfg, ControllerKind::StTdc);
+    let d = free
+        .divergence
+        .expect("without a ceiling the gain ratchets past the stability bound");
+    assert_eq!(d.reason, "gain-past-stability-bound");
 }
 
 #[test]

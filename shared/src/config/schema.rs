@@ -188,7 +188,8 @@ pub struct StTdcConfig {
     pub sliding_unit: SlidingUnit,
     pub adaptation_filter_hz: f64,
     pub law: GainLaw,
-    pub gain_ceiling_kgm2: f64,
+    /// Per joint (hip, knee, ankle); 0 = none.
+    pub gain_ceiling_kgm2: [f64; JOINTS_PER_LEG],
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

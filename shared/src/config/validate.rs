@@ -303,18 +303,17 @@ impl Config {
                 &format!("must be below the Nyquist rate {nyquist} Hz"),
             ));
         }
-        non_negative(
-            f,
-            "controller.st_tdc.gain_ceiling_kgm2",
-            st.gain_ceiling_kgm2,
-        )?;
-        if st.gain_ceiling_kgm2 > 0.0 && st.gain_ceiling_kgm2 < st.sigma_kgm2 {
-            return Err(ConfigError::invalid(
-                f,
-                "controller.st_tdc.gain_ceiling_kgm2",
-                st.gain_ceiling_kgm2,
-                "must be 0 (none) or >= sigma_kgm2",
-            ));
+        for (i, c) in st.gain_ceiling_kgm2.iter().enumerate() {
+            let key = format!("controller.st_tdc.gain_ceiling_kgm2[{i}]");
+            non_negative(f, &key, *c)?;
+            if *c > 0.0 && *c < st.sigma_kgm2 {
+                return Err(ConfigError::invalid(
+                    f,
+                    &key,
+                    c,
+                    "must be 0 (none) or >= sigma_kgm2",
+                ));
+            }
         }
         // [bus]
         let pfx = &self.bus.service_prefix;

@@ -55,8 +55,19 @@ impl AdaptiveGain {
 
     /// One period of eq. (18) with the sliding variable `s` (in the configured unit); returns m_k.
     pub fn update(&mut self, s: f64) -> f64 {
+        self.update_after(s, 1)
+    }
+
+    /// Eq. (18) over `gap` periods since the last update (a skipped deadline or a stale sample).
+    pub fn update_after(&mut self, s: f64, gap: u32) -> f64 {
         let p = &self.params;
-        self.s_filtered += p.filter_alpha * (s - self.s_filtered);
+        let alpha = if gap <= 1 {
+            p.filter_alpha
+        } else {
+            1.0 - (1.0 - p.filter_alpha).powi(gap as i32)
+        };
+        let dt = p.period_s * f64::from(gap.max(1));
+        self.s_filtered += alpha * (s - self.s_filtered);
         let abs_s = self.s_filtered.abs();
         let sgn = if abs_s > p.delta {
             1.0
@@ -67,12 +78,12 @@ impl AdaptiveGain {
         };
         let rate = p.kappa * abs_s * sgn;
         self.m = match p.law {
-            GainLaw::Clamped => (self.m + p.period_s * rate).max(p.sigma),
+            GainLaw::Clamped => (self.m + dt * rate).max(p.sigma),
             GainLaw::Literal => {
                 if self.m > p.sigma {
-                    self.m + p.period_s * rate
+                    self.m + dt * rate
                 } else {
-                    self.m + p.period_s * p.sigma
+                    self.m + dt * p.sigma
                 }
             }
         };

@@ -3,6 +3,14 @@
 //! with v_k = (q_k − q_{k−1}) / L and a_{k−1} = (q_k − 2q_{k−1} + q_{k−2}) / L², eq. (8), from the
 //! encoder alone; s_k = c_u (ė_k + λ e_k), eq. (10). Conventional TDC, eq. (9), keeps M̄ constant;
 //! ST-TDC updates it by the gain law (18) before it is used.
+//!
+//! A real loop does not always sample every L: a master that wakes after a deadline has passed skips
+//! it, and a reply that did not arrive leaves a stale count. Dividing such differences by L turns one
+//! late cycle into a velocity error of a whole q̇ and an acceleration spike of q̇/L — a torque kick of
+//! M̄·q̇/L that ST-TDC then reads as TDE error and answers by raising its gain. So each step knows how
+//! many periods passed since the last fresh sample (`gap`), the differences use the real spacing, and
+//! a stale sample is not used at all (the torque is held, as a drive holds it when a frame is lost).
+//! With gap = 1 throughout, the arithmetic is exactly eq. (8)/(12) above.
 
 use super::gain_law::AdaptiveGain;
 use crate::trajectory::Setpoint;
@@ -37,6 +45,8 @@ pub struct JointLaw {
     sliding_factor: f64,
     q_prev: f64,
     q_prev2: f64,
+    /// Periods between q_prev2 and q_prev.
+    gap_prev: u32,
     torque_applied_nm: f64,
     primed: bool,
 }
@@ -50,6 +60,7 @@ impl JointLaw {
             sliding_factor,
             q_prev: 0.0,
             q_prev2: 0.0,
+            gap_prev: 1,
             torque_applied_nm: 0.0,
             primed: false,
         }
@@ -59,30 +70,49 @@ impl JointLaw {
     pub fn reset(&mut self, q_rad: f64) {
         self.q_prev = q_rad;
         self.q_prev2 = q_rad;
+        self.gap_prev = 1;
         self.torque_applied_nm = 0.0;
         self.primed = true;
     }
 
     /// One period with the measured position `q_rad` latched at t_k.
     pub fn step(&mut self, sp: &Setpoint, q_rad: f64) -> LawOutput {
+        self.step_after(sp, q_rad, 1)
+    }
+
+    /// A step whose sample comes `gap` ≥ 1 periods after the previous fresh one.
+    pub fn step_after(&mut self, sp: &Setpoint, q_rad: f64, gap: u32) -> LawOutput {
         if !self.primed {
             self.reset(q_rad);
         }
+        let gap = gap.max(1);
         let l = self.period_s;
         let lambda = self.lambda_per_s;
-        let v = (q_rad - self.q_prev) / l;
-        let a_prev = (q_rad - 2.0 * self.q_prev + self.q_prev2) / (l * l);
+        let (v, a_prev) = if gap == 1 && self.gap_prev == 1 {
+            (
+                (q_rad - self.q_prev) / l,
+                (q_rad - 2.0 * self.q_prev + self.q_prev2) / (l * l),
+            )
+        } else {
+            // Divided differences on the real, non-uniform spacing.
+            let dt = gap as f64 * l;
+            let dt_prev = self.gap_prev as f64 * l;
+            let v = (q_rad - self.q_prev) / dt;
+            let v_prev = (self.q_prev - self.q_prev2) / dt_prev;
+            (v, (v - v_prev) / (0.5 * (dt + dt_prev)))
+        };
         let e = sp.q_rad - q_rad;
         let e_dot = sp.qd_rad_s - v;
         let s = self.sliding_factor * (e_dot + lambda * e);
         let m = match &mut self.gain {
             Gain::Constant(m) => *m,
-            Gain::Adaptive(g) => g.update(s),
+            Gain::Adaptive(g) => g.update_after(s, gap),
         };
         let tde = self.torque_applied_nm - m * a_prev;
         let torque = tde + m * (sp.qdd_rad_s2 + 2.0 * lambda * e_dot + lambda * lambda * e);
         self.q_prev2 = self.q_prev;
         self.q_prev = q_rad;
+        self.gap_prev = gap;
         // Until told otherwise the command is what gets applied.
         self.torque_applied_nm = torque;
         LawOutput {
@@ -95,6 +125,12 @@ impl JointLaw {
             gain_kgm2: m,
             tde_nm: tde,
         }
+    }
+
+    /// A cycle without a fresh sample: no new information, so the torque is held and neither the
+    /// differentiator nor the gain moves. Returns the held torque.
+    pub fn hold(&self) -> f64 {
+        self.torque_applied_nm
     }
 
     /// The torque the drive actually applied over the last period (after saturation and quantisation):

@@ -33,6 +33,8 @@ impl std::fmt::Display for ControllerFault {
 pub struct ControllerBank {
     kind: ControllerKind,
     laws: [JointLaw; MAX_JOINTS],
+    /// Cycle of each joint's last fresh sample (None: none since start or reset).
+    last_fresh_k: [Option<u64>; MAX_JOINTS],
     encoders: [Encoder; MAX_JOINTS],
     torque_limit_nm: [f64; MAX_JOINTS],
     joint_count: usize,
@@ -56,7 +58,7 @@ impl ControllerBank {
                         kappa: st.kappa[role],
                         delta: st.delta[role],
                         sigma: st.sigma_kgm2,
-                        ceiling: st.gain_ceiling_kgm2,
+                        ceiling: st.gain_ceiling_kgm2[role],
                         law: st.law,
                         filter_alpha: GainParams::filter_alpha_for(
                             st.adaptation_filter_hz,
@@ -73,6 +75,7 @@ impl ControllerBank {
         ControllerBank {
             kind,
             laws,
+            last_fresh_k: [None; MAX_JOINTS],
             encoders: std::array::from_fn(|j| Encoder::for_joint(cfg, j.min(n - 1))),
             torque_limit_nm: std::array::from_fn(|j| {
                 cfg.robot.drives[j % JOINTS_PER_LEG].torque_limit_nm
@@ -102,11 +105,43 @@ impl ControllerBank {
         torque_nm: &mut [f64],
         diag: &mut [JointCycle],
     ) -> Result<(), ControllerFault> {
+        self.step_fresh(k, counts, None, torque_nm, diag)
+    }
+
+    /// As [`step`](Self::step), where `fresh[j] == false` says joint j's count was not refreshed
+    /// since the last cycle (its reply is missing): that joint's torque is held and its law does not
+    /// advance. Cycles may also be skipped (k jumps after a missed deadline): each law then uses the
+    /// real spacing since its last fresh sample.
+    pub fn step_fresh(
+        &mut self,
+        k: u64,
+        counts: &[i32],
+        fresh: Option<&[bool]>,
+        torque_nm: &mut [f64],
+        diag: &mut [JointCycle],
+    ) -> Result<(), ControllerFault> {
         let sp = self.trajectory.sample(k as f64 * self.period_s);
         let mut fault = None;
         for j in 0..self.joint_count {
             let q = self.encoders[j].angle_rad(counts[j]);
-            let out = self.laws[j].step(&sp, q);
+            let d = &mut diag[j];
+            d.q_des_rad = sp.q_rad;
+            d.qd_des_rad_s = sp.qd_rad_s;
+            d.qdd_des_rad_s2 = sp.qdd_rad_s2;
+            d.q_meas_rad = q;
+            d.error_rad = sp.q_rad - q;
+            d.position_counts = counts[j];
+            if fresh.is_some_and(|f| !f[j]) && self.last_fresh_k[j].is_some() {
+                let held = self.laws[j].hold();
+                torque_nm[j] = held;
+                d.torque_cmd_nm = held;
+                continue;
+            }
+            let gap = self.last_fresh_k[j].map_or(1, |last| {
+                k.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
+            });
+            self.last_fresh_k[j] = Some(k);
+            let out = self.laws[j].step_after(&sp, q, gap);
             let limit = self.torque_limit_nm[j];
             let applied = if out.torque_nm.is_finite() && out.gain_kgm2.is_finite() {
                 quantize_torque_nm(
@@ -130,11 +165,6 @@ impl ControllerBank {
             };
             self.laws[j].set_applied(applied);
             torque_nm[j] = applied;
-            let d = &mut diag[j];
-            d.q_des_rad = sp.q_rad;
-            d.qd_des_rad_s = sp.qd_rad_s;
-            d.qdd_des_rad_s2 = sp.qdd_rad_s2;
-            d.q_meas_rad = q;
             d.qd_meas_rad_s = out.velocity_rad_s;
             d.qdd_meas_rad_s2 = out.accel_rad_s2;
             d.error_rad = out.error_rad;
@@ -143,7 +173,6 @@ impl ControllerBank {
             d.sliding = out.sliding;
             d.gain_kgm2 = out.gain_kgm2;
             d.tde_nm = out.tde_nm;
-            d.position_counts = counts[j];
         }
         fault.map_or(Ok(()), Err)
     }
@@ -152,6 +181,7 @@ impl ControllerBank {
     pub fn reset_joint(&mut self, j: usize, counts: i32) {
         let q = self.encoders[j].angle_rad(counts);
         self.laws[j].reset(q);
+        self.last_fresh_k[j] = None;
     }
 
     /// Tell the law what the drive applied last period when it differs from the command

@@ -148,10 +148,76 @@ fn bank_saturates_quantises_and_reports_non_finite_output() {
     // A non-finite gain is a fault naming the joint; its torque is 0.
     let mut bad = cfg.clone();
     bad.controller.st_tdc.initial_gain_kgm2 = f64::INFINITY;
+    bad.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
     let mut bank = ControllerBank::new(&bad, ControllerKind::StTdc);
     let err = bank
         .step(0, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n])
         .unwrap_err();
     assert_eq!(err.joint, 0);
     assert_eq!(torque[0], 0.0);
+}
+
+/// A joint tracking a constant velocity exactly: a skipped deadline (k jumps by 3) must not look
+/// like a velocity error or an acceleration, and a stale sample must hold the torque.
+#[test]
+fn skipped_cycles_and_stale_samples_do_not_kick_the_torque() {
+    let v = 0.2; // rad/s
+    let sp_at = |k: u64| Setpoint {
+        q_rad: v * k as f64 * L,
+        qd_rad_s: v,
+        qdd_rad_s2: 0.0,
+    };
+    let mut law = JointLaw::new(Gain::Constant(0.0185), LAMBDA, L, 1.0);
+    for k in 0..10 {
+        law.step(&sp_at(k), v * k as f64 * L);
+    }
+    // The last sample was at k = 9; the next comes three periods later.
+    let out = law.step_after(&sp_at(12), v * 12.0 * L, 3);
+    assert!(
+        out.error_rate_rad_s.abs() < 1e-9,
+        "velocity error {}",
+        out.error_rate_rad_s
+    );
+    assert!(
+        out.accel_rad_s2.abs() < 1e-6,
+        "acceleration spike {}",
+        out.accel_rad_s2
+    );
+    // Dividing by L instead would have read 3× the velocity.
+    let mut naive = JointLaw::new(Gain::Constant(0.0185), LAMBDA, L, 1.0);
+    for k in 0..10 {
+        naive.step(&sp_at(k), v * k as f64 * L);
+    }
+    assert!(naive.step(&sp_at(12), v * 12.0 * L).accel_rad_s2.abs() > 100.0);
+    // A stale sample holds the torque.
+    let held = law.hold();
+    assert_eq!(held, out.torque_nm);
+
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    let mut bank = ControllerBank::new(&cfg, ControllerKind::StTdc);
+    let mut torque = [0.0; MAX_JOINTS];
+    let mut diag = [JointCycle::default(); MAX_JOINTS];
+    for k in 0..50 {
+        bank.step(k, &[0; MAX_JOINTS][..n], &mut torque[..n], &mut diag[..n])
+            .unwrap();
+    }
+    let before = torque;
+    let gain_before = bank.gain_kgm2(1);
+    let mut fresh = [true; MAX_JOINTS];
+    fresh[1] = false;
+    bank.step_fresh(
+        50,
+        &[0; MAX_JOINTS][..n],
+        Some(&fresh[..n]),
+        &mut torque[..n],
+        &mut diag[..n],
+    )
+    .unwrap();
+    assert_eq!(torque[1], before[1], "a stale joint's torque is held");
+    assert_eq!(
+        bank.gain_kgm2(1),
+        gain_before,
+        "a stale joint's gain does not move"
+    );
 }
