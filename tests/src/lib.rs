@@ -170,3 +170,290 @@ pub fn joint_field(status: &str, joint: &str, key: &str) -> Option<String> {
     line.split_whitespace()
         .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(String::from))
 }
+
+// ---------------------------------------------------------------------------------------------
+// Reliability helpers (issue 6): a passive bus monitor, live stderr, the status table, /proc.
+
+use rtmaster_shared::bus::services::{self, Role};
+use rtmaster_shared::bus::{JointReply, LegFrame, ServiceNames};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// Monotonic nanoseconds (CLOCK_MONOTONIC, the clock the daemon and emulators use).
+pub fn mono_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid pointer to a timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// What the monitor saw: every leg frame and every joint reply it could read, with the time it
+/// read them (`mono_ns`).
+#[derive(Default)]
+pub struct BusLog {
+    /// (seen_ns, leg index, frame)
+    pub frames: Vec<(u64, usize, LegFrame)>,
+    /// (seen_ns, bus index of the joint, reply)
+    pub replies: Vec<(u64, usize, JointReply)>,
+}
+
+/// A passive extra subscriber on every leg frame and joint reply of a prefix (the services allow
+/// spare subscribers). Polls every 100 µs on its own thread; stops and joins on drop.
+pub struct BusMonitor {
+    log: Arc<Mutex<BusLog>>,
+    stop: Arc<AtomicBool>,
+    ready: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl BusMonitor {
+    /// Start watching `prefix` (default configuration's legs and joints); the services are opened
+    /// as soon as a daemon has created them.
+    pub fn start(prefix: &str) -> BusMonitor {
+        let cfg = rtmaster_shared::config::Config::default_config();
+        let legs: Vec<String> = cfg.legs.iter().map(|l| l.name.clone()).collect();
+        let joints = joint_names();
+        let names = ServiceNames::new(prefix);
+        let log = Arc::new(Mutex::new(BusLog::default()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let ready = Arc::new(AtomicBool::new(false));
+        let (l, s, r) = (log.clone(), stop.clone(), ready.clone());
+        let thread = std::thread::spawn(move || {
+            let node = services::node(&format!("{}-monitor-{}", names.prefix, std::process::id()))
+                .expect("monitor node");
+            let mut frame_subs = Vec::new();
+            for leg in &legs {
+                loop {
+                    if s.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    if let Ok(svc) = services::leg_frame(&node, &names.leg_frame(leg), Role::User) {
+                        frame_subs.push(svc.subscriber_builder().create().expect("frame sub"));
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            }
+            let mut reply_subs = Vec::new();
+            for j in &joints {
+                loop {
+                    if s.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    if let Ok(svc) = services::joint_reply(&node, &names.joint_reply(j), Role::User)
+                    {
+                        reply_subs.push(svc.subscriber_builder().create().expect("reply sub"));
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            }
+            r.store(true, Ordering::Relaxed);
+            while !s.load(Ordering::Relaxed) {
+                let now = mono_ns();
+                let mut g = l.lock().unwrap();
+                for (i, sub) in frame_subs.iter().enumerate() {
+                    while let Ok(Some(x)) = sub.receive() {
+                        g.frames.push((now, i, *x.payload()));
+                    }
+                }
+                for (i, sub) in reply_subs.iter().enumerate() {
+                    while let Ok(Some(x)) = sub.receive() {
+                        g.replies.push((now, i, *x.payload()));
+                    }
+                }
+                drop(g);
+                std::thread::sleep(Duration::from_micros(100));
+            }
+        });
+        BusMonitor {
+            log,
+            stop,
+            ready,
+            thread: Some(thread),
+        }
+    }
+    pub fn is_ready(&self) -> bool {
+        self.ready.load(Ordering::Relaxed)
+    }
+    /// Look at what was seen so far.
+    pub fn with<T>(&self, f: impl FnOnce(&BusLog) -> T) -> T {
+        f(&self.log.lock().unwrap())
+    }
+}
+
+impl Drop for BusMonitor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A child whose stderr lines are read live (with the `mono_ns` they arrived at); killed and reaped
+/// on drop.
+pub struct Watched {
+    pub name: String,
+    child: Option<Child>,
+    lines: Arc<Mutex<Vec<(u64, String)>>>,
+    stdout: Option<std::thread::JoinHandle<String>>,
+}
+
+impl Watched {
+    pub fn spawn(name: &str, cmd: &mut Command) -> Watched {
+        use std::io::{BufRead, Read};
+        let mut child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let l = lines.clone();
+        let err = child.stderr.take().expect("stderr");
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                l.lock().unwrap().push((mono_ns(), line));
+            }
+        });
+        let mut out = child.stdout.take().expect("stdout");
+        let stdout = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = out.read_to_string(&mut s);
+            s
+        });
+        Watched {
+            name: name.into(),
+            child: Some(child),
+            lines,
+            stdout: Some(stdout),
+        }
+    }
+    pub fn pid(&self) -> i32 {
+        self.child.as_ref().expect("child").id() as i32
+    }
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.pid(), sig) };
+    }
+    /// The first stderr line containing `needle`, with its arrival time.
+    pub fn line_with(&self, needle: &str) -> Option<(u64, String)> {
+        self.lines
+            .lock()
+            .unwrap()
+            .iter()
+            .find(|(_, l)| l.contains(needle))
+            .cloned()
+    }
+    pub fn stderr_text(&self) -> String {
+        let g = self.lines.lock().unwrap();
+        g.iter()
+            .map(|(_, l)| l.as_str())
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+    /// Wait at most `timeout` for exit (then SIGKILL); returns (exit status, stdout).
+    pub fn wait_timeout(&mut self, timeout: Duration) -> (std::process::ExitStatus, String) {
+        let start = Instant::now();
+        let mut c = self.child.take().expect("child");
+        let st = loop {
+            if let Ok(Some(st)) = c.try_wait() {
+                break st;
+            }
+            if start.elapsed() > timeout {
+                let _ = c.kill();
+                break c.wait().expect("wait");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        let out = self.stdout.take().map(|h| h.join().unwrap_or_default());
+        // Give the stderr reader a moment to see EOF.
+        std::thread::sleep(Duration::from_millis(20));
+        (st, out.unwrap_or_default())
+    }
+}
+
+impl Drop for Watched {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `rtmaster status` (the table) on `prefix`.
+pub fn status_table(prefix: &str) -> Option<String> {
+    let out = Command::new(rtmaster_bin())
+        .args(["status", "--prefix", prefix])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// The numbers of the status table's "WKC complete A incomplete B zero C; missed deadlines D" line.
+pub fn wkc_counts(table: &str) -> Option<[u64; 4]> {
+    let line = table.lines().find(|l| l.starts_with("WKC complete"))?;
+    let n: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|t| t.parse().ok())
+        .collect();
+    (n.len() >= 4).then(|| [n[0], n[1], n[2], n[3]])
+}
+
+/// The "rejected" column of `joint`'s row in the status table.
+pub fn rejected_frames(table: &str, joint: &str) -> Option<u64> {
+    let row = table
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(joint))?;
+    let cols: Vec<&str> = row.split_whitespace().collect();
+    // joint AL CiA402(several words) ALcode error miss missTot lost recov rejected [LOST]
+    let end = if cols.last() == Some(&"LOST") {
+        cols.len() - 1
+    } else {
+        cols.len()
+    };
+    cols.get(end - 1)?.parse().ok()
+}
+
+/// VmRSS in KiB and the number of open descriptors of `pid`.
+pub fn rss_kib_and_fds(pid: i32) -> Option<(u64, usize)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count();
+    Some((rss, fds))
+}
+
+/// A configuration file: the built-in default with `edits` (exact substring → replacement) applied.
+/// Panics if an edit does not match, so a changed default cannot silently void a test.
+pub fn config_with(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = rtmaster_shared::config::DEFAULT_TOML.to_string();
+    for (from, to) in edits {
+        assert!(text.contains(from), "default config has no {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write config");
+    p
+}
+
+/// Spawn `joint-emulator --joint J --prefix P [--config FILE]` with live stderr.
+pub fn spawn_emulator_watched(joint: &str, prefix: &str, config: Option<&Path>) -> Watched {
+    let mut cmd = Command::new(emulator_bin());
+    cmd.args(["--joint", joint, "--prefix", prefix]);
+    if let Some(c) = config {
+        cmd.arg("--config").arg(c);
+    }
+    Watched::spawn(joint, &mut cmd)
+}

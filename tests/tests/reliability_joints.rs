@@ -1,0 +1,336 @@
+//! Issue 6, joint faults: a joint killed, a joint frozen, a joint whose identity does not match.
+//! Each test runs `rtmaster run` and one emulator per joint on its own prefix, watches the bus
+//! passively (an extra subscriber on every frame and reply) and measures in cycles.
+
+use rtmaster_shared::bus::{AlState, Cia402State, controlword as cw};
+use rtmaster_system_tests::*;
+use std::process::Command;
+use std::time::Duration;
+
+const OPERATION_ENABLED: &str = "4";
+const LOST_AFTER: u64 = 3; // bus.lost_after_missed_cycles in the default configuration
+
+fn daemon(prefix: &str, seconds: &str, config: Option<&std::path::Path>) -> Watched {
+    let mut cmd = Command::new(rtmaster_bin());
+    cmd.args([
+        "run",
+        "--duration",
+        seconds,
+        "--controller",
+        "tdc",
+        "--prefix",
+        prefix,
+    ]);
+    if let Some(c) = config {
+        cmd.arg("--config").arg(c);
+    }
+    Watched::spawn("rtmaster", &mut cmd)
+}
+
+fn all_enabled(s: &str, joints: &[String]) -> bool {
+    joints
+        .iter()
+        .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
+}
+
+fn wait_all_enabled(prefix: &str, joints: &[String]) -> String {
+    poll(Duration::from_secs(20), || {
+        status_raw(prefix).filter(|s| all_enabled(s, joints))
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "every joint reaches operation enabled: {:?}",
+            status_raw(prefix)
+        )
+    })
+}
+
+fn stop_daemon(prefix: &str, d: &mut Watched) -> String {
+    let _ = Command::new(rtmaster_bin())
+        .args(["stop", "--prefix", prefix])
+        .output();
+    let (_, out) = d.wait_timeout(Duration::from_secs(10));
+    out
+}
+
+/// SIGKILL r_knee_pitch mid-run. Measured on the bus: the cycle of its last reply (L) and the first
+/// frame that commands the others to quick stop (Q): the master declared it lost after Q − (L+1)
+/// cycles without an answer. Then restart it: everyone returns to operation enabled.
+#[test]
+fn sigkilled_joint_is_lost_within_the_limit_others_quick_stop_and_it_rejoins() {
+    let prefix = unique_prefix("rel_kill");
+    let joints = joint_names();
+    let mon = BusMonitor::start(&prefix);
+    let mut d = daemon(&prefix, "30", None);
+    let mut emus: Vec<Watched> = joints
+        .iter()
+        .map(|j| spawn_emulator_watched(j, &prefix, None))
+        .collect();
+    wait_all_enabled(&prefix, &joints);
+    assert!(mon.is_ready());
+    let victim = 1usize; // r_knee_pitch: leg 0, slot 1
+    let missed_before = wkc_counts(&status_table(&prefix).unwrap()).unwrap()[3];
+    emus[victim].signal(libc::SIGKILL);
+    let _ = emus[victim].wait_timeout(Duration::from_secs(5));
+    let s = poll(Duration::from_secs(5), || {
+        status_raw(&prefix)
+            .filter(|s| joint_field(s, &joints[victim], "lost").as_deref() == Some("1"))
+    })
+    .expect("the killed joint is declared lost");
+    poll(Duration::from_secs(5), || {
+        status_raw(&prefix).filter(|s| {
+            joints
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != victim)
+                .all(|(_, j)| joint_field(s, j, "cia").as_deref() == Some("5"))
+        })
+    })
+    .unwrap_or_else(|| panic!("the others quick-stop: {s}"));
+    let missed_after = wkc_counts(&status_table(&prefix).unwrap()).unwrap()[3];
+    let (last_reply, quick_stop_frame) = mon.with(|log| {
+        let l = log
+            .replies
+            .iter()
+            .filter(|(_, j, _)| *j == victim)
+            .map(|(_, _, r)| r.tx.cycle)
+            .max()
+            .expect("replies of the victim were seen");
+        let q = log
+            .frames
+            .iter()
+            .filter(|(_, _, f)| f.header.cycle > l)
+            .filter(|(_, leg, f)| {
+                // another joint of the same leg (slot 0) or of the other leg commanded to quick stop
+                (*leg == 0 && f.joints[0].controlword == cw::QUICK_STOP)
+                    || (*leg == 1 && f.joints[0].controlword == cw::QUICK_STOP)
+            })
+            .map(|(_, _, f)| f.header.cycle)
+            .min()
+            .expect("a quick-stop frame was seen");
+        (l, q)
+    });
+    let detection = quick_stop_frame - (last_reply + 1);
+    let skipped = missed_after - missed_before;
+    eprintln!(
+        "MEASURED kill: last reply to frame {last_reply}, quick stop in frame {quick_stop_frame}: lost after {detection} cycles without an answer (limit {LOST_AFTER}; master skipped {skipped} deadlines meanwhile)"
+    );
+    assert!(
+        detection >= LOST_AFTER && detection <= LOST_AFTER + skipped,
+        "detection {detection} cycles, limit {LOST_AFTER}, skipped deadlines {skipped}"
+    );
+
+    emus[victim] = spawn_emulator_watched(&joints[victim], &prefix, None);
+    let s = poll(Duration::from_secs(15), || {
+        status_raw(&prefix).filter(|s| {
+            all_enabled(s, &joints)
+                && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
+        })
+    })
+    .expect("the restarted joint rejoins and everyone is enabled again");
+    let rec: u64 = joint_field(&s, &joints[victim], "recoveries")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(rec >= 1, "{s}");
+    let rejoin = mon.with(|log| {
+        let first_new = log
+            .replies
+            .iter()
+            .filter(|(_, j, r)| *j == victim && r.tx.cycle > quick_stop_frame)
+            .map(|(_, _, r)| r.tx.cycle)
+            .min()?;
+        let enabled = log
+            .frames
+            .iter()
+            .filter(|(_, leg, f)| {
+                *leg == 0
+                    && f.header.cycle > first_new
+                    && f.joints
+                        .iter()
+                        .all(|x| x.controlword == cw::ENABLE_OPERATION_CMD)
+                    && f.joints[1].target_torque_inc != 0
+            })
+            .map(|(_, _, f)| f.header.cycle)
+            .min()?;
+        Some((first_new, enabled))
+    });
+    if let Some((a, b)) = rejoin {
+        eprintln!(
+            "MEASURED rejoin: first reply of the restarted joint to frame {a}; torque commanded to it again in frame {b} ({} cycles)",
+            b - a
+        );
+    }
+    let out = stop_daemon(&prefix, &mut d);
+    let ev = out
+        .lines()
+        .find(|l| l.starts_with("events: "))
+        .unwrap_or_default();
+    eprintln!("daemon: {ev}");
+    assert!(
+        ev.contains("joint lost") && !ev.starts_with("events: 0 joint lost"),
+        "{out}"
+    );
+}
+
+fn freeze_and_measure(
+    prefix: &str,
+    config: Option<&std::path::Path>,
+) -> (Watched, [u64; 4], [u64; 4], String, u64) {
+    let joints = joint_names();
+    let mon = BusMonitor::start(prefix);
+    let mut d = daemon(prefix, "30", config);
+    let emus: Vec<Watched> = joints
+        .iter()
+        .map(|j| spawn_emulator_watched(j, prefix, config))
+        .collect();
+    wait_all_enabled(prefix, &joints);
+    let before = wkc_counts(&status_table(prefix).unwrap()).unwrap();
+    let victim = 4usize; // l_knee_pitch
+    emus[victim].signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(200));
+    emus[victim].signal(libc::SIGCONT);
+    // Back to normal: the frozen joint answers again and everybody is enabled.
+    let s = poll(Duration::from_secs(15), || {
+        status_raw(prefix).filter(|s| {
+            all_enabled(s, &joints)
+                && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
+        })
+    })
+    .expect("after SIGCONT every joint is enabled again");
+    std::thread::sleep(Duration::from_millis(100));
+    let after = wkc_counts(&status_table(prefix).unwrap()).unwrap();
+    let gap = mon.with(|log| {
+        let mut cycles: Vec<u64> = log
+            .replies
+            .iter()
+            .filter(|(_, j, _)| *j == victim)
+            .map(|(_, _, r)| r.tx.cycle)
+            .collect();
+        cycles.sort_unstable();
+        cycles.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0)
+    });
+    assert!(d_alive(&mut d), "the daemon survived the freeze");
+    drop(emus);
+    (d, before, after, s, gap)
+}
+
+fn d_alive(d: &mut Watched) -> bool {
+    // SAFETY: signal 0 only checks existence of our child.
+    unsafe { libc::kill(d.pid(), 0) == 0 }
+}
+
+/// SIGSTOP a joint for 200 ms (default limit: lost after 3 missed cycles): INCOMPLETE cycles are
+/// counted, it is lost and recovered, no crash.
+#[test]
+fn frozen_joint_beyond_the_limit_is_lost_then_recovered() {
+    let prefix = unique_prefix("rel_freeze");
+    let (mut d, before, after, s, gap) = freeze_and_measure(&prefix, None);
+    let incomplete = after[1] - before[1];
+    let lost: u64 = joint_field(&s, "l_knee_pitch", "lost_events")
+        .unwrap()
+        .parse()
+        .unwrap();
+    let rec: u64 = joint_field(&s, "l_knee_pitch", "recoveries")
+        .unwrap()
+        .parse()
+        .unwrap();
+    eprintln!(
+        "MEASURED freeze 200 ms, limit 3: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×, recovered {rec}×"
+    );
+    assert!(incomplete >= LOST_AFTER, "{before:?} → {after:?}");
+    assert!(gap > LOST_AFTER, "a gap of {gap} cycles");
+    assert!(lost >= 1 && rec >= 1, "{s}");
+    let out = stop_daemon(&prefix, &mut d);
+    assert!(out.contains("events:"), "{out}");
+}
+
+/// The same freeze with `bus.lost_after_missed_cycles = 1000`: counted as INCOMPLETE, never lost.
+#[test]
+fn frozen_joint_within_the_limit_is_counted_not_lost() {
+    let prefix = unique_prefix("rel_freeze_ok");
+    let dir = temp_dir("rel_freeze_ok");
+    let cfg = config_with(
+        &dir,
+        "patient.toml",
+        &[(
+            "lost_after_missed_cycles = 3",
+            "lost_after_missed_cycles = 1000",
+        )],
+    );
+    let (mut d, before, after, s, gap) = freeze_and_measure(&prefix, Some(&cfg));
+    let incomplete = after[1] - before[1];
+    let lost: u64 = joint_field(&s, "l_knee_pitch", "lost_events")
+        .unwrap()
+        .parse()
+        .unwrap();
+    eprintln!(
+        "MEASURED freeze 200 ms, limit 1000: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×"
+    );
+    assert!(incomplete >= LOST_AFTER, "{before:?} → {after:?}");
+    assert_eq!(lost, 0, "{s}");
+    let out = stop_daemon(&prefix, &mut d);
+    assert!(out.contains("events: 0 joint lost"), "{out}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// One emulator configured with a different drive parameter: the daemon refuses it at PRE-OP naming
+/// the joint and the field, exits non-zero, and no joint ever has its torque enabled.
+fn identity_mismatch(field: &str, edit: (&str, &str)) {
+    let prefix = unique_prefix(&format!("rel_id_{field}"));
+    let dir = temp_dir(&format!("rel_id_{field}"));
+    let other = config_with(&dir, "other.toml", &[edit]);
+    let joints = joint_names();
+    let mon = BusMonitor::start(&prefix);
+    let mut d = daemon(&prefix, "5", None);
+    let victim = 2usize; // r_ankle_pitch
+    let _emus: Vec<Watched> = joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| spawn_emulator_watched(j, &prefix, (i == victim).then_some(other.as_path())))
+        .collect();
+    let (st, _) = d.wait_timeout(Duration::from_secs(30));
+    let err = d.stderr_text();
+    assert!(
+        !st.success(),
+        "a mismatching joint must stop the run: {err}"
+    );
+    assert!(
+        err.contains(&joints[victim]) && err.contains(field),
+        "the refusal names the joint and {field}: {err}"
+    );
+    let (enabled, max_al) = mon.with(|log| {
+        let enabled = log.replies.iter().any(|(_, _, r)| {
+            Cia402State::from_statusword(r.tx.statusword) == Cia402State::OperationEnabled
+        });
+        let mut max_al = vec![0u8; joints.len()];
+        for (_, j, r) in &log.replies {
+            max_al[*j] = max_al[*j].max(r.tx.al_state & 0x0F);
+        }
+        (enabled, max_al)
+    });
+    let victim_al = AlState::from_u8(max_al[victim]).map_or("none", |a| a.as_str());
+    let others_in_op = (0..joints.len())
+        .filter(|&i| i != victim && max_al[i] == AlState::Op as u8)
+        .count();
+    eprintln!(
+        "MEASURED identity {field}: refused; victim reached AL {victim_al}; {others_in_op} of the other {} joints reached AL OP (switched on, torque never enabled)",
+        joints.len() - 1
+    );
+    assert!(!enabled, "no joint was ever in operation enabled");
+    assert!(
+        max_al[victim] < AlState::SafeOp as u8,
+        "the mismatching joint stays below SAFE-OP: {max_al:?}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn joint_with_other_gear_ratio_is_refused_at_preop() {
+    identity_mismatch("gear_ratio", ("gear_ratio = 100.0", "gear_ratio = 50.0"));
+}
+
+#[test]
+fn joint_with_other_encoder_bits_is_refused_at_preop() {
+    identity_mismatch("encoder_bits", ("encoder_bits = 13", "encoder_bits = 14"));
+}
