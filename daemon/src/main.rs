@@ -1,13 +1,12 @@
 //! `rtmaster`: the master daemon and its tools. Each subcommand lives in its own module.
 
-mod inspect;
 mod launch;
-mod logger;
 mod master;
 mod plot;
 mod sim;
 
 use clap::{Parser, Subcommand};
+use rtmaster::{inspect, logger};
 use rtmaster_shared::config::{Config, DEFAULT_TOML};
 use std::process::ExitCode;
 
@@ -28,6 +27,11 @@ enum Command {
     Sim(sim::Args),
     /// Summarise, tabulate, export or plot an MCAP log (file or session folder).
     Inspect(inspect::Args),
+    /// Copy every readable message of a (crashed) log into a finished, indexed MCAP file.
+    Recover(inspect::RecoverArgs),
+    /// Feed synthetic records through the logger (crash tests, benchmark).
+    #[command(hide = true)]
+    LogSelftest(logger::selftest::Args),
     /// Configuration tools.
     Config(ConfigArgs),
 }
@@ -63,6 +67,8 @@ fn main() -> ExitCode {
         Command::Launch(a) => launch::main(a),
         Command::Sim(a) => sim::main(a),
         Command::Inspect(a) => inspect::main(a),
+        Command::Recover(a) => inspect::recover::main(a),
+        Command::LogSelftest(a) => logger::selftest::main(a),
         Command::Config(a) => config_main(a),
     };
     match result {

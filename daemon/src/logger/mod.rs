@@ -1,1 +1,216 @@
-//! The MCAP logger thread: drains the record queues, encodes CDR, writes, flushes, rotates.
+//! The MCAP logger: the RT thread pushes fixed-size records into preallocated lock-free queues,
+//! a normal-priority thread (pinned to CPU 0 when allowed) encodes them as CDR and writes
+//! `<dir>/<session>/<session>_<N>.mcap` (profile `ros2`, zstd chunks, message indexes).
+//!
+//! # Use
+//! ```ignore
+//! let info = logger::RunInfo::from_config(&cfg, "sim-20260101-120000", "lockstep", "SCHED_FIFO 80 on CPU 1");
+//! let (producer, handle) = logger::start(&cfg, Path::new(&cfg.log.dir), info)?;   // before the loop
+//! // in the loop, every cycle (never blocks, allocates, locks or makes a syscall):
+//! rec.log_drops_total = producer.cycle_drops_total();
+//! producer.push_cycle(&rec);
+//! producer.push_event(&ev);            // rare events; text is rendered by the logger
+//! if handle.failed() { /* alarm already printed on stderr; keep running */ }
+//! // after the loop:
+//! let summary = handle.finish()?;      // drains, writes footers, fsyncs; Err if any write failed
+//! ```
+//! Timestamps: `log_time = publish_time = header.stamp = start_wall_ns + record.scheduled_ns`;
+//! the message `sequence` is the cycle number (truncated to u32).
+//!
+//! Topics: `/joint_states`, `/rtmaster/controller_state`, `/rtmaster/cycle_timing` (one message
+//! per cycle each), `/diagnostics` (1 Hz of record time), `/rosout` (events; deadline misses
+//! beyond 10 per second are summarised by one `Suppressed` line). Each file starts with a
+//! `rtmaster` metadata record and the configuration as attachment `config.toml`, and ends with
+//! a `rtmaster_end` metadata record.
+
+mod events;
+mod producer;
+pub mod selftest;
+mod sink;
+mod thread;
+
+pub use events::al_state_name;
+pub use producer::LogProducer;
+pub use sink::write_options;
+pub use thread::controller_name;
+
+use producer::Queues;
+use rtmaster_shared::config::Config;
+use sink::McapFile;
+use std::collections::BTreeMap;
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::thread::JoinHandle;
+use thread::{Logger, Settings, Shared};
+
+/// Capacity of the event queue: events are rare; a flood beyond this is counted as drops.
+pub const EVENT_QUEUE_CAPACITY: usize = 4096;
+
+/// What the run is, written once per file as the `rtmaster` metadata record.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunInfo {
+    /// Folder and file name stem: `<dir>/<session>/<session>_N.mcap`.
+    pub session: String,
+    pub robot: String,
+    pub controller: String,
+    pub scenario: String,
+    /// `realtime`, `lockstep` or `sim`.
+    pub clock: String,
+    /// The real-time settings actually in force (free text from the caller).
+    pub rt_settings: String,
+    pub joint_names: Vec<String>,
+    pub period_ns: u64,
+    /// Wall clock (ns since the Unix epoch) at the run's monotonic start.
+    pub start_wall_ns: u64,
+    /// CLOCK_MONOTONIC (ns) at the run's start; `scheduled_ns` counts from here.
+    pub start_mono_ns: u64,
+}
+
+pub fn wall_clock_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+impl RunInfo {
+    /// Everything the configuration says, with both clocks read now. Callers that keep their own
+    /// start instant overwrite `start_wall_ns` / `start_mono_ns`.
+    pub fn from_config(cfg: &Config, session: &str, clock: &str, rt_settings: &str) -> RunInfo {
+        RunInfo {
+            session: session.to_string(),
+            robot: cfg.robot.name.clone(),
+            controller: cfg.controller.kind.as_str().to_string(),
+            scenario: serde_json::to_value(cfg.scenario)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            clock: clock.to_string(),
+            rt_settings: rt_settings.to_string(),
+            joint_names: cfg.joint_names().map(str::to_string).collect(),
+            period_ns: cfg.cycle.period_ns,
+            start_wall_ns: wall_clock_ns(),
+            start_mono_ns: monotonic_ns(),
+        }
+    }
+
+    /// The metadata map; keys are documented in docs/logging.md and read back by `inspect`.
+    pub fn metadata(&self) -> BTreeMap<String, String> {
+        let rate_hz = if self.period_ns > 0 {
+            1e9 / self.period_ns as f64
+        } else {
+            0.0
+        };
+        BTreeMap::from([
+            ("session".into(), self.session.clone()),
+            ("robot".into(), self.robot.clone()),
+            ("controller".into(), self.controller.clone()),
+            ("scenario".into(), self.scenario.clone()),
+            ("clock".into(), self.clock.clone()),
+            ("rt_settings".into(), self.rt_settings.clone()),
+            ("joints".into(), self.joint_names.join(",")),
+            ("period_ns".into(), self.period_ns.to_string()),
+            ("rate_hz".into(), format!("{rate_hz}")),
+            ("start_wall_ns".into(), self.start_wall_ns.to_string()),
+            ("start_mono_ns".into(), self.start_mono_ns.to_string()),
+            ("version".into(), env!("CARGO_PKG_VERSION").into()),
+        ])
+    }
+}
+
+/// What the logger did, returned by [`LoggerHandle::finish`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LogSummary {
+    pub files: Vec<PathBuf>,
+    pub cycles_written: u64,
+    pub events_written: u64,
+    pub cycle_drops: u64,
+    pub event_drops: u64,
+    pub bytes_written: u64,
+    /// CPU time the logger thread used (CLOCK_THREAD_CPUTIME_ID), ns.
+    pub logger_cpu_ns: u64,
+    /// Most cycle records ever waiting in the queue at the start of a drain.
+    pub queue_high_water: usize,
+    pub flush_max_ns: u64,
+}
+
+/// The caller's side of the logger thread.
+#[derive(Debug)]
+pub struct LoggerHandle {
+    thread: JoinHandle<Result<LogSummary, String>>,
+    shared: Arc<Shared>,
+}
+
+impl LoggerHandle {
+    /// True once a write failed; logging has stopped and the alarm was printed on stderr.
+    pub fn failed(&self) -> bool {
+        self.shared.failed.load(Ordering::Acquire)
+    }
+
+    /// The first write error, if any.
+    pub fn error(&self) -> Option<String> {
+        self.shared
+            .error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+
+    /// Drains both queues, finishes the open file (footer, fsync) and reports. Call after the
+    /// producer's last push.
+    pub fn finish(self) -> Result<LogSummary, String> {
+        self.shared.stop.store(true, Ordering::Release);
+        self.thread
+            .join()
+            .map_err(|_| "logger thread panicked".to_string())?
+    }
+}
+
+/// Creates `<dir>/<session>/`, the first file and the queues (sized from
+/// `cfg.log.queue_capacity_cycles`), then starts the logger thread.
+pub fn start(cfg: &Config, dir: &Path, info: RunInfo) -> io::Result<(LogProducer, LoggerHandle)> {
+    start_with_hook(cfg, dir, info, Box::new(|| {}))
+}
+
+/// As [`start`], with `before_drain` run by the logger thread before every drain pass: tests use
+/// it to stall the logger on purpose.
+pub fn start_with_hook(
+    cfg: &Config,
+    dir: &Path,
+    info: RunInfo,
+    before_drain: Box<dyn FnMut() + Send>,
+) -> io::Result<(LogProducer, LoggerHandle)> {
+    let session_dir = dir.join(&info.session);
+    std::fs::create_dir_all(&session_dir)?;
+    let settings = Settings::from_config(cfg, session_dir.clone());
+    let config_toml = cfg.to_toml_string();
+    let first = McapFile::create(
+        sink::file_path(&session_dir, &info.session, 0),
+        settings.zstd_level,
+        &info,
+        &config_toml,
+        0,
+    )
+    .map_err(io::Error::other)?;
+    let queues = Arc::new(Queues::new(
+        cfg.log.queue_capacity_cycles.max(1),
+        EVENT_QUEUE_CAPACITY,
+    ));
+    let shared = Arc::new(Shared::default());
+    let logger = Logger::new(settings, info, config_toml, queues.clone(), shared.clone(), first);
+    let thread = std::thread::Builder::new()
+        .name("rtmaster-logger".into())
+        .spawn(move || logger.run(before_drain))?;
+    Ok((LogProducer { queues }, LoggerHandle { thread, shared }))
+}

@@ -1,0 +1,146 @@
+//! Turns `EventRecord` codes into `/rosout` text, with a rate limit on deadline-miss floods.
+
+use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
+
+/// EtherCAT AL state name of a state code (low nibble; 0x10 is the error flag).
+pub fn al_state_name(code: u8) -> String {
+    let base = match code & 0x0f {
+        1 => "INIT",
+        2 => "PRE-OP",
+        3 => "BOOT",
+        4 => "SAFE-OP",
+        8 => "OP",
+        _ => return format!("state 0x{code:02x}"),
+    };
+    if code & 0x10 != 0 {
+        format!("{base}+ERR")
+    } else {
+        base.to_string()
+    }
+}
+
+/// The sentence shown in the Log panel; `joint_names` resolves the joint index.
+pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
+    let joint = if ev.joint == NO_JOINT {
+        String::new()
+    } else {
+        joint_names
+            .get(ev.joint as usize)
+            .cloned()
+            .unwrap_or_else(|| format!("joint#{}", ev.joint))
+    };
+    match ev.kind {
+        EventKind::RunStarted => format!("run started, period {} ns", ev.value),
+        EventKind::RunFinished => format!("run finished after {} cycles", ev.value),
+        EventKind::JointStateChanged => format!(
+            "{joint}: AL state {} -> {}",
+            al_state_name(ev.value2 as u8),
+            al_state_name(ev.value as u8)
+        ),
+        EventKind::JointLost => format!("{joint}: lost after {} missed replies", ev.value),
+        EventKind::JointRecovered => {
+            format!("{joint}: answered again, back in OP after {} cycles lost", ev.value)
+        }
+        EventKind::QuickStop => format!("quick stop of the other joints ({joint} lost)"),
+        EventKind::DeadlineMissed => format!(
+            "deadline missed: {} cycle(s) skipped, woke {:.1} us late",
+            ev.value,
+            ev.value2 / 1000.0
+        ),
+        EventKind::Suppressed => format!("{} similar warnings suppressed", ev.value),
+        EventKind::ControllerFault => {
+            format!("{joint}: controller output out of bounds ({})", ev.value)
+        }
+        EventKind::Diverged => format!("{joint}: simulation diverged ({})", ev.value),
+        EventKind::RtSettingRefused => {
+            format!("real-time setting {} refused by the system", ev.value)
+        }
+        EventKind::LogWriteFailed => format!("log write failed (errno {})", ev.value),
+    }
+}
+
+/// Function name stored in the Log message: a stable key to filter on.
+pub fn kind_name(kind: EventKind) -> &'static str {
+    match kind {
+        EventKind::RunStarted => "RunStarted",
+        EventKind::RunFinished => "RunFinished",
+        EventKind::JointStateChanged => "JointStateChanged",
+        EventKind::JointLost => "JointLost",
+        EventKind::JointRecovered => "JointRecovered",
+        EventKind::QuickStop => "QuickStop",
+        EventKind::DeadlineMissed => "DeadlineMissed",
+        EventKind::Suppressed => "Suppressed",
+        EventKind::ControllerFault => "ControllerFault",
+        EventKind::Diverged => "Diverged",
+        EventKind::RtSettingRefused => "RtSettingRefused",
+        EventKind::LogWriteFailed => "LogWriteFailed",
+    }
+}
+
+/// At most `limit` deadline-miss messages per window of record time; the rest are counted and
+/// reported as one `Suppressed` line when the window closes.
+#[derive(Debug)]
+pub struct RateLimit {
+    pub limit: u32,
+    pub window_ns: u64,
+    window_start_ns: u64,
+    in_window: u32,
+    suppressed: u64,
+}
+
+pub enum Verdict {
+    Emit,
+    Suppress,
+}
+
+impl RateLimit {
+    pub fn new(limit: u32, window_ns: u64) -> RateLimit {
+        RateLimit {
+            limit,
+            window_ns,
+            window_start_ns: 0,
+            in_window: 0,
+            suppressed: 0,
+        }
+    }
+
+    /// Closes the window if `now_ns` is past it; returns the count to report as suppressed.
+    pub fn roll(&mut self, now_ns: u64) -> Option<u64> {
+        if now_ns < self.window_start_ns + self.window_ns {
+            return None;
+        }
+        self.window_start_ns = now_ns;
+        self.in_window = 0;
+        self.take_suppressed()
+    }
+
+    pub fn take_suppressed(&mut self) -> Option<u64> {
+        let n = std::mem::take(&mut self.suppressed);
+        (n > 0).then_some(n)
+    }
+
+    pub fn judge(&mut self, ev: &EventRecord) -> Verdict {
+        if ev.kind != EventKind::DeadlineMissed {
+            return Verdict::Emit;
+        }
+        if self.in_window < self.limit {
+            self.in_window += 1;
+            Verdict::Emit
+        } else {
+            self.suppressed += 1;
+            Verdict::Suppress
+        }
+    }
+}
+
+/// The summary event written when the window closes.
+pub fn suppressed_event(at: &EventRecord, count: u64) -> EventRecord {
+    EventRecord {
+        level: EventLevel::Warn,
+        kind: EventKind::Suppressed,
+        joint: NO_JOINT,
+        value: count as f64,
+        value2: 0.0,
+        ..*at
+    }
+}

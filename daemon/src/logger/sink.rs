@@ -1,0 +1,198 @@
+//! One MCAP file of a session: created self-contained (schemas, channels, metadata, attachment)
+//! and finished with its result checked.
+
+use super::RunInfo;
+use mcap::records::{Metadata, MessageHeader};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use rtmaster_shared::cdr::schema::{self, MessageType, topic};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Counts the file's size as the writer produces it: `mcap::Writer` has no `get_ref()`, and
+/// rotation by size needs the number.
+struct CountingFile {
+    inner: BufWriter<File>,
+    pos: u64,
+    size: Arc<AtomicU64>,
+}
+
+impl Write for CountingFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.pos += n as u64;
+        self.size.fetch_max(self.pos, Ordering::Relaxed);
+        Ok(n)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl Seek for CountingFile {
+    fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+        self.pos = self.inner.seek(to)?;
+        Ok(self.pos)
+    }
+}
+
+/// Channel ids of the five topics.
+#[derive(Debug, Clone, Copy)]
+pub struct Channels {
+    pub joint_states: u16,
+    pub controller_state: u16,
+    pub cycle_timing: u16,
+    pub diagnostics: u16,
+    pub rosout: u16,
+}
+
+pub struct McapFile {
+    writer: Writer<CountingFile>,
+    pub path: PathBuf,
+    size: Arc<AtomicU64>,
+    pub channels: Channels,
+    /// Record time (ns since run start) of the first cycle written here, for time rotation.
+    pub first_record_ns: Option<u64>,
+    pub messages: u64,
+}
+
+fn err(path: &Path, what: &str, e: impl std::fmt::Display) -> String {
+    format!("{}: {what}: {e}", path.display())
+}
+
+/// `<dir>/<session>/<session>_<index>.mcap`.
+pub fn file_path(session_dir: &Path, session: &str, index: usize) -> PathBuf {
+    session_dir.join(format!("{session}_{index}.mcap"))
+}
+
+pub fn write_options(zstd_level: i32) -> WriteOptions {
+    WriteOptions::new()
+        .profile("ros2")
+        .library(concat!("rtmaster ", env!("CARGO_PKG_VERSION")))
+        .compression(Some(Compression::Zstd))
+        .compression_level(zstd_level.max(0) as u32)
+        // The default is one zstd worker per core; those threads would float onto the RT core.
+        .compression_threads(0)
+        .chunk_size(Some(1 << 20))
+        .emit_message_indexes(true)
+}
+
+impl McapFile {
+    /// Creates the file and writes everything a reader needs before the first message, then
+    /// flushes so it is on disk even if the process dies at once.
+    pub fn create(
+        path: PathBuf,
+        zstd_level: i32,
+        info: &RunInfo,
+        config_toml: &str,
+        file_index: usize,
+    ) -> Result<McapFile, String> {
+        let file = File::create(&path).map_err(|e| err(&path, "create", e))?;
+        let size = Arc::new(AtomicU64::new(0));
+        let counting = CountingFile {
+            inner: BufWriter::with_capacity(256 << 10, file),
+            pos: 0,
+            size: size.clone(),
+        };
+        let mut writer = write_options(zstd_level)
+            .create(counting)
+            .map_err(|e| err(&path, "start MCAP", e))?;
+        let mut channel = |t: &MessageType, name: &str| -> Result<u16, String> {
+            let sid = writer
+                .add_schema(t.name, schema::ENCODING, t.schema_text().as_bytes())
+                .map_err(|e| err(&path, "add schema", e))?;
+            let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
+            writer
+                .add_channel(sid, name, schema::MESSAGE_ENCODING, &meta)
+                .map_err(|e| err(&path, "add channel", e))
+        };
+        let channels = Channels {
+            joint_states: channel(&schema::JOINT_STATE, topic::JOINT_STATES)?,
+            controller_state: channel(&schema::CONTROLLER_STATE, topic::CONTROLLER_STATE)?,
+            cycle_timing: channel(&schema::CYCLE_TIMING, topic::CYCLE_TIMING)?,
+            diagnostics: channel(&schema::DIAGNOSTIC_ARRAY, topic::DIAGNOSTICS)?,
+            rosout: channel(&schema::LOG, topic::ROSOUT)?,
+        };
+        let mut metadata = info.metadata();
+        metadata.insert("file_index".into(), file_index.to_string());
+        writer
+            .write_metadata(&Metadata {
+                name: "rtmaster".into(),
+                metadata,
+            })
+            .map_err(|e| err(&path, "write metadata", e))?;
+        writer
+            .attach(&Attachment {
+                log_time: info.start_wall_ns,
+                create_time: info.start_wall_ns,
+                name: "config.toml".into(),
+                media_type: "application/toml".into(),
+                data: Cow::Borrowed(config_toml.as_bytes()),
+            })
+            .map_err(|e| err(&path, "attach config", e))?;
+        writer.flush().map_err(|e| err(&path, "flush", e))?;
+        Ok(McapFile {
+            writer,
+            path,
+            size,
+            channels,
+            first_record_ns: None,
+            messages: 0,
+        })
+    }
+
+    pub fn write(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        stamp_ns: u64,
+        data: &[u8],
+    ) -> Result<(), String> {
+        self.messages += 1;
+        self.writer
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id,
+                    sequence,
+                    log_time: stamp_ns,
+                    publish_time: stamp_ns,
+                },
+                data,
+            )
+            .map_err(|e| err(&self.path, "write", e))
+    }
+
+    /// Closes the open chunk and pushes it to the kernel: bounds what a crash can lose.
+    pub fn flush(&mut self) -> Result<(), String> {
+        self.writer.flush().map_err(|e| err(&self.path, "flush", e))
+    }
+
+    /// Bytes handed to the kernel so far (closed chunks and records).
+    pub fn size_bytes(&self) -> u64 {
+        self.size.load(Ordering::Relaxed)
+    }
+
+    /// Writes the closing metadata, the summary and footer, then fsyncs.
+    pub fn finish(mut self, end: BTreeMap<String, String>) -> Result<u64, String> {
+        self.writer
+            .write_metadata(&Metadata {
+                name: "rtmaster_end".into(),
+                metadata: end,
+            })
+            .map_err(|e| err(&self.path, "write end metadata", e))?;
+        self.writer
+            .finish()
+            .map_err(|e| err(&self.path, "finish", e))?;
+        let counting = self.writer.into_inner();
+        let file = counting
+            .inner
+            .into_inner()
+            .map_err(|e| err(&self.path, "flush", e.error()))?;
+        file.sync_all().map_err(|e| err(&self.path, "fsync", e))?;
+        Ok(self.size.load(Ordering::Relaxed))
+    }
+}

@@ -1,0 +1,399 @@
+//! The logger thread's loop: drain both queues, encode, write, flush on time, rotate, report.
+//!
+//! It polls and sleeps instead of blocking on a channel so the producer never has to wake it
+//! (a wake is a futex syscall on the RT thread). Any write error ends writing for good with an
+//! alarm; the queues then fill and the producer counts drops, but never waits.
+
+use super::events::{self, RateLimit, Verdict};
+use super::producer::Queues;
+use super::sink::{self, McapFile};
+use super::{LogSummary, RunInfo};
+use rtmaster_shared::cdr::CdrWriter;
+use rtmaster_shared::cdr::encode::{self, DiagnosticStatus, LogEntry};
+use rtmaster_shared::config::Config;
+use rtmaster_shared::record::{CycleRecord, EventRecord};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How long the thread sleeps after draining: short enough that 5 s of queue is never at risk,
+/// long enough to batch a few cycles per wake-up.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
+/// Diagnostics period in record time.
+const DIAGNOSTICS_PERIOD_NS: u64 = 1_000_000_000;
+/// Deadline-miss messages allowed per second before the rest are summarised.
+const DEADLINE_MISS_LIMIT: u32 = 10;
+
+/// State the caller's handle shares with the thread.
+#[derive(Debug, Default)]
+pub(crate) struct Shared {
+    pub stop: AtomicBool,
+    pub failed: AtomicBool,
+    pub error: Mutex<Option<String>>,
+}
+
+pub(crate) struct Settings {
+    pub session_dir: PathBuf,
+    pub zstd_level: i32,
+    pub flush_interval: Duration,
+    pub rotate_size_bytes: u64,
+    pub rotate_interval_ns: u64,
+}
+
+impl Settings {
+    pub fn from_config(cfg: &Config, session_dir: PathBuf) -> Settings {
+        Settings {
+            session_dir,
+            zstd_level: cfg.log.zstd_level,
+            flush_interval: Duration::from_millis(cfg.log.flush_interval_ms.clamp(1, 500) as u64),
+            rotate_size_bytes: cfg.log.rotate_size_mb.saturating_mul(1 << 20).max(1 << 20),
+            rotate_interval_ns: cfg.log.rotate_interval_s.saturating_mul(1_000_000_000).max(1),
+        }
+    }
+}
+
+pub(crate) struct Logger {
+    pub settings: Settings,
+    pub info: RunInfo,
+    pub config_toml: String,
+    pub queues: Arc<Queues>,
+    pub shared: Arc<Shared>,
+    pub file: Option<McapFile>,
+    pub file_index: usize,
+    pub summary: LogSummary,
+    cdr: CdrWriter,
+    rate_limit: RateLimit,
+    next_diagnostics_ns: u64,
+    last_flush: Instant,
+    flush_count: u64,
+    flush_max: Duration,
+    flush_last: Duration,
+    bytes_in_finished_files: u64,
+    diag_values: Vec<(String, String)>,
+}
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Best effort: keep the logger off the RT core. Refusal (one CPU, cgroup limits) is harmless.
+fn pin_to_cpu0() {
+    // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it; the call reads it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(0, &mut set);
+        let _ = libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+impl Logger {
+    pub fn new(
+        settings: Settings,
+        info: RunInfo,
+        config_toml: String,
+        queues: Arc<Queues>,
+        shared: Arc<Shared>,
+        first: McapFile,
+    ) -> Logger {
+        let files = vec![first.path.clone()];
+        Logger {
+            settings,
+            info,
+            config_toml,
+            queues,
+            shared,
+            file: Some(first),
+            file_index: 0,
+            summary: LogSummary {
+                files,
+                ..LogSummary::default()
+            },
+            cdr: CdrWriter::with_capacity(4096),
+            rate_limit: RateLimit::new(DEADLINE_MISS_LIMIT, 1_000_000_000),
+            next_diagnostics_ns: 0,
+            last_flush: Instant::now(),
+            flush_count: 0,
+            flush_max: Duration::ZERO,
+            flush_last: Duration::ZERO,
+            bytes_in_finished_files: 0,
+            diag_values: Vec::new(),
+        }
+    }
+
+    fn failed(&self) -> bool {
+        self.shared.failed.load(Ordering::Acquire)
+    }
+
+    fn fail(&mut self, message: String) {
+        eprintln!("rtmaster: ALARM: logging stopped: {message}");
+        *self.shared.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(message);
+        self.shared.failed.store(true, Ordering::Release);
+        // The file stays footer-less; `rtmaster recover` salvages it.
+        self.file = None;
+    }
+
+    /// The thread body. `before_drain` runs at the top of every pass (tests stall the logger here).
+    pub fn run(mut self, mut before_drain: Box<dyn FnMut() + Send>) -> Result<LogSummary, String> {
+        pin_to_cpu0();
+        let cpu_start_ns = thread_cpu_ns();
+        loop {
+            before_drain();
+            let stopping = self.shared.stop.load(Ordering::Acquire);
+            if !self.failed()
+                && let Err(e) = self.pass()
+            {
+                self.fail(e);
+            }
+            let drained = self.queues.cycles.is_empty() && self.queues.events.is_empty();
+            if stopping && (drained || self.failed()) {
+                break;
+            }
+            if !stopping {
+                std::thread::sleep(POLL_INTERVAL);
+            }
+        }
+        if !self.failed()
+            && let Err(e) = self.close_file()
+        {
+            self.fail(e);
+        }
+        self.summary.cycle_drops = self.queues.cycle_drops.load(Ordering::Relaxed);
+        self.summary.event_drops = self.queues.event_drops.load(Ordering::Relaxed);
+        self.summary.logger_cpu_ns = thread_cpu_ns() - cpu_start_ns;
+        self.summary.bytes_written = self.bytes_in_finished_files;
+        self.summary.flush_max_ns = self.flush_max.as_nanos() as u64;
+        match self.shared.error.lock().unwrap_or_else(|p| p.into_inner()).clone() {
+            Some(e) => Err(e),
+            None => Ok(self.summary),
+        }
+    }
+
+    /// One drain of both queues, then a flush if one is due.
+    fn pass(&mut self) -> Result<(), String> {
+        self.summary.queue_high_water = self.summary.queue_high_water.max(self.queues.cycles.len());
+        while let Some(rec) = self.queues.cycles.pop() {
+            self.write_cycle(&rec)?;
+        }
+        while let Some(ev) = self.queues.events.pop() {
+            self.write_event(&ev)?;
+        }
+        if self.last_flush.elapsed() >= self.settings.flush_interval {
+            let t0 = Instant::now();
+            self.file_mut().flush()?;
+            self.flush_last = t0.elapsed();
+            self.flush_max = self.flush_max.max(self.flush_last);
+            self.flush_count += 1;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn file_mut(&mut self) -> &mut McapFile {
+        self.file.as_mut().expect("an open file while not failed")
+    }
+
+    fn stamp_ns(&self, scheduled_ns: u64) -> u64 {
+        self.info.start_wall_ns + scheduled_ns
+    }
+
+    fn write_cycle(&mut self, rec: &CycleRecord) -> Result<(), String> {
+        self.maybe_rotate(rec.scheduled_ns)?;
+        let stamp = self.stamp_ns(rec.scheduled_ns);
+        let seq = rec.cycle as u32;
+        let file = self.file.as_mut().expect("open file");
+        file.first_record_ns.get_or_insert(rec.scheduled_ns);
+        let ch = file.channels;
+        encode::joint_state(&mut self.cdr, stamp, &self.info.joint_names, rec);
+        file.write(ch.joint_states, seq, stamp, self.cdr.bytes())?;
+        let controller = controller_name(rec.controller);
+        encode::controller_state(&mut self.cdr, stamp, controller, rec);
+        file.write(ch.controller_state, seq, stamp, self.cdr.bytes())?;
+        encode::cycle_timing(&mut self.cdr, stamp, rec);
+        file.write(ch.cycle_timing, seq, stamp, self.cdr.bytes())?;
+        self.summary.cycles_written += 1;
+        if rec.scheduled_ns >= self.next_diagnostics_ns {
+            self.next_diagnostics_ns = rec.scheduled_ns + DIAGNOSTICS_PERIOD_NS;
+            self.write_diagnostics(rec)?;
+        }
+        Ok(())
+    }
+
+    fn maybe_rotate(&mut self, record_ns: u64) -> Result<(), String> {
+        let file = self.file.as_ref().expect("open file");
+        let too_big = file.size_bytes() >= self.settings.rotate_size_bytes;
+        let too_old = file
+            .first_record_ns
+            .is_some_and(|t0| record_ns.saturating_sub(t0) >= self.settings.rotate_interval_ns);
+        if !(too_big || too_old) {
+            return Ok(());
+        }
+        self.close_file()?;
+        self.file_index += 1;
+        let path = sink::file_path(
+            &self.settings.session_dir,
+            &self.info.session,
+            self.file_index,
+        );
+        self.summary.files.push(path.clone());
+        self.file = Some(McapFile::create(
+            path,
+            self.settings.zstd_level,
+            &self.info,
+            &self.config_toml,
+            self.file_index,
+        )?);
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    fn close_file(&mut self) -> Result<(), String> {
+        if let Some(n) = self.rate_limit.take_suppressed() {
+            self.write_suppressed(n)?;
+        }
+        let Some(file) = self.file.take() else {
+            return Ok(());
+        };
+        let end = BTreeMap::from([
+            ("messages".to_string(), file.messages.to_string()),
+            ("cycles_written_total".to_string(), self.summary.cycles_written.to_string()),
+            (
+                "log_drops_total".to_string(),
+                self.queues.cycle_drops.load(Ordering::Relaxed).to_string(),
+            ),
+            (
+                "event_drops_total".to_string(),
+                self.queues.event_drops.load(Ordering::Relaxed).to_string(),
+            ),
+        ]);
+        self.bytes_in_finished_files += file.finish(end)?;
+        Ok(())
+    }
+
+    fn write_event(&mut self, ev: &EventRecord) -> Result<(), String> {
+        if let Some(n) = self.rate_limit.roll(ev.scheduled_ns) {
+            self.write_suppressed_at(ev, n)?;
+        }
+        if let Verdict::Suppress = self.rate_limit.judge(ev) {
+            return Ok(());
+        }
+        self.write_log(ev)
+    }
+
+    fn write_suppressed(&mut self, count: u64) -> Result<(), String> {
+        let at = EventRecord {
+            cycle: 0,
+            scheduled_ns: self.next_diagnostics_ns.saturating_sub(DIAGNOSTICS_PERIOD_NS),
+            level: rtmaster_shared::record::EventLevel::Warn,
+            kind: rtmaster_shared::record::EventKind::Suppressed,
+            joint: rtmaster_shared::record::NO_JOINT,
+            value: 0.0,
+            value2: 0.0,
+        };
+        self.write_suppressed_at(&at, count)
+    }
+
+    fn write_suppressed_at(&mut self, at: &EventRecord, count: u64) -> Result<(), String> {
+        let ev = events::suppressed_event(at, count);
+        self.write_log(&ev)
+    }
+
+    fn write_log(&mut self, ev: &EventRecord) -> Result<(), String> {
+        let text = events::render(ev, &self.info.joint_names);
+        let stamp = self.stamp_ns(ev.scheduled_ns);
+        encode::log(
+            &mut self.cdr,
+            stamp,
+            &LogEntry {
+                level: ev.level as u8,
+                name: "rtmaster",
+                msg: &text,
+                file: "",
+                function: events::kind_name(ev.kind),
+                line: 0,
+            },
+        );
+        let seq = self.summary.events_written as u32;
+        let file = self.file.as_mut().expect("open file");
+        let ch = file.channels.rosout;
+        file.write(ch, seq, stamp, self.cdr.bytes())?;
+        self.summary.events_written += 1;
+        Ok(())
+    }
+
+    fn write_diagnostics(&mut self, rec: &CycleRecord) -> Result<(), String> {
+        if let Some(n) = self.rate_limit.roll(rec.scheduled_ns) {
+            let at = EventRecord {
+                cycle: rec.cycle,
+                scheduled_ns: rec.scheduled_ns,
+                level: rtmaster_shared::record::EventLevel::Warn,
+                kind: rtmaster_shared::record::EventKind::Suppressed,
+                joint: rtmaster_shared::record::NO_JOINT,
+                value: 0.0,
+                value2: 0.0,
+            };
+            self.write_suppressed_at(&at, n)?;
+        }
+        let drops = self.queues.cycle_drops.load(Ordering::Relaxed);
+        let event_drops = self.queues.event_drops.load(Ordering::Relaxed);
+        let file = self.file.as_ref().expect("open file");
+        let file_bytes = file.size_bytes();
+        let values = [
+            ("queue_len", self.queues.cycles.len().to_string()),
+            ("queue_high_water", self.summary.queue_high_water.to_string()),
+            ("queue_capacity", self.queues.cycles.capacity().to_string()),
+            ("log_drops_total", drops.to_string()),
+            ("event_drops_total", event_drops.to_string()),
+            ("cycles_written", self.summary.cycles_written.to_string()),
+            ("flush_count", self.flush_count.to_string()),
+            ("flush_last_ms", format!("{:.3}", self.flush_last.as_secs_f64() * 1e3)),
+            ("flush_max_ms", format!("{:.3}", self.flush_max.as_secs_f64() * 1e3)),
+            ("file_bytes", file_bytes.to_string()),
+            (
+                "bytes_written_total",
+                (self.bytes_in_finished_files + file_bytes).to_string(),
+            ),
+            ("file", file.path.display().to_string()),
+        ];
+        self.diag_values.clear();
+        self.diag_values
+            .extend(values.into_iter().map(|(k, v)| (k.to_string(), v)));
+        let (level, message) = if drops + event_drops > 0 {
+            (1, "log queue overflowed: records dropped")
+        } else {
+            (0, "ok")
+        };
+        let stamp = self.stamp_ns(rec.scheduled_ns);
+        encode::diagnostic_array(
+            &mut self.cdr,
+            stamp,
+            &[DiagnosticStatus {
+                level,
+                name: "rtmaster: logger",
+                message,
+                hardware_id: "",
+                values: &self.diag_values,
+            }],
+        );
+        let seq = (rec.scheduled_ns / DIAGNOSTICS_PERIOD_NS) as u32;
+        let file = self.file.as_mut().expect("open file");
+        let ch = file.channels.diagnostics;
+        file.write(ch, seq, stamp, self.cdr.bytes())
+    }
+}
+
+/// The controller's name in the log, from the record's code.
+pub fn controller_name(code: u8) -> &'static str {
+    match code {
+        0 => "tdc",
+        1 => "st-tdc",
+        _ => "unknown",
+    }
+}
