@@ -1,1 +1,3 @@
 //! Helpers for the system tests.
+
+pub mod bin_path;

@@ -1,0 +1,174 @@
+//! Records written through the real logger thread come back from inspect's reader unchanged:
+//! one message per cycle per per-cycle topic, stamps strictly increasing, every field equal.
+
+use rtmaster::inspect::{self, Window};
+use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
+use rtmaster_shared::cdr::schema::topic;
+use rtmaster_shared::config::Config;
+use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
+use rtmaster_system_tests::bin_path::temp_dir;
+
+fn info(cfg: &Config, session: &str) -> RunInfo {
+    let mut info = RunInfo::from_config(cfg, session, "lockstep", "test: none");
+    info.start_wall_ns = 1_765_000_000_000_000_000;
+    info
+}
+
+#[test]
+fn every_cycle_comes_back_equal_and_in_order() {
+    let cfg = Config::default_config();
+    let dir = temp_dir("roundtrip");
+    let n = 2_345u64;
+    let joints = cfg.joint_count();
+    let info = info(&cfg, "rt");
+    let (producer, handle) = logger::start(&cfg, &dir, info.clone()).unwrap();
+    let records: Vec<_> = (0..n)
+        .map(|k| synthetic_record(k, cfg.cycle.period_ns, joints))
+        .collect();
+    for r in &records {
+        // The queue holds 8 s; the logger drains every 5 ms, so nothing may drop here.
+        assert!(producer.push_cycle(r));
+    }
+    let summary = handle.finish().unwrap();
+    assert_eq!(summary.cycles_written, n);
+    assert_eq!(summary.cycle_drops, 0);
+    assert_eq!(summary.files, vec![dir.join("rt").join("rt_0.mcap")]);
+
+    let log = inspect::load(&dir.join("rt"), Window::default()).unwrap();
+    assert!(log.complete());
+    for t in topic::PER_CYCLE {
+        assert_eq!(log.topic_counts[t], n, "{t}");
+    }
+    assert_eq!(log.controller.len() as u64, n);
+    assert_eq!(log.timing.len() as u64, n);
+    assert_eq!(log.joint_states.len() as u64, n);
+    assert_eq!(log.joint_names, info.joint_names);
+    assert_eq!(log.period_ns, cfg.cycle.period_ns);
+    assert!(log.config_toml.as_deref() == Some(cfg.to_toml_string().as_str()));
+    assert!(log.decode_errors.is_empty(), "{:?}", log.decode_errors);
+
+    for (i, r) in records.iter().enumerate() {
+        let stamp = info.start_wall_ns + r.scheduled_ns;
+        let c = &log.controller[i];
+        assert_eq!(c.cycle, r.cycle);
+        assert_eq!(c.stamp_ns, stamp);
+        assert_eq!(c.controller, "st-tdc");
+        let j = r.joints();
+        let fields = c.float_fields();
+        let expected: [Vec<f64>; 13] = [
+            j.iter().map(|x| x.q_des_rad).collect(),
+            j.iter().map(|x| x.qd_des_rad_s).collect(),
+            j.iter().map(|x| x.qdd_des_rad_s2).collect(),
+            j.iter().map(|x| x.q_meas_rad).collect(),
+            j.iter().map(|x| x.qd_meas_rad_s).collect(),
+            j.iter().map(|x| x.qdd_meas_rad_s2).collect(),
+            j.iter().map(|x| x.error_rad).collect(),
+            j.iter().map(|x| x.error_rate_rad_s).collect(),
+            j.iter().map(|x| x.torque_cmd_nm).collect(),
+            j.iter().map(|x| x.torque_actual_nm).collect(),
+            j.iter().map(|x| x.sliding).collect(),
+            j.iter().map(|x| x.gain_kgm2).collect(),
+            j.iter().map(|x| x.tde_nm).collect(),
+        ];
+        for ((name, got), want) in fields.iter().zip(&expected) {
+            assert_eq!(*got, want.as_slice(), "cycle {i} {name}");
+        }
+        assert_eq!(c.position_counts, j.iter().map(|x| x.position_counts).collect::<Vec<_>>());
+        assert_eq!(c.statusword, j.iter().map(|x| x.statusword).collect::<Vec<_>>());
+        assert_eq!(c.al_state, j.iter().map(|x| x.al_state).collect::<Vec<_>>());
+
+        let t = &log.timing[i];
+        assert_eq!((t.cycle, t.stamp_ns), (r.cycle, stamp));
+        assert_eq!((t.wake_latency_us * 1000.0).round() as i64, r.wake_latency_ns);
+        assert_eq!((t.compute_us * 1000.0).round() as u32, r.compute_ns);
+        assert_eq!((t.round_trip_us * 1000.0).round() as u32, r.round_trip_ns);
+        assert_eq!((t.wkc_answered, t.wkc_expected, t.wkc_verdict), (r.wkc_answered, r.wkc_expected, r.wkc_verdict));
+
+        let js = &log.joint_states[i];
+        assert_eq!(js.stamp_ns, stamp);
+        assert_eq!(js.name, info.joint_names);
+        assert_eq!(js.position, expected[3]);
+        assert_eq!(js.velocity, expected[4]);
+        assert_eq!(js.effort, expected[9]);
+    }
+    for w in log.controller.windows(2) {
+        assert!(w[1].stamp_ns > w[0].stamp_ns);
+    }
+    // 1 Hz diagnostics in record time: t = 0, 1, 2 s.
+    assert_eq!(log.diagnostics.len(), 3);
+
+    // The summary finds neither gaps nor drops, and the table is the shared computation's.
+    let s = inspect::summarise(&log);
+    assert_eq!((s.cycles_logged, s.cycles_missing, s.log_drops_total), (n, 0, 0));
+    assert_eq!(s.tracking.joints.len(), joints);
+    let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), joints);
+    for r in &records {
+        acc.push(r.cycle, r.joints());
+    }
+    let names: Vec<String> = cfg.joint_names().map(String::from).collect();
+    assert_eq!(s.tracking, acc.finish(&names));
+}
+
+#[test]
+fn rotation_by_time_splits_into_self_contained_files() {
+    let mut cfg = Config::default_config();
+    cfg.log.rotate_interval_s = 1;
+    let dir = temp_dir("rotate");
+    let n = 3_500u64;
+    let (producer, handle) = logger::start(&cfg, &dir, info(&cfg, "rot")).unwrap();
+    for k in 0..n {
+        assert!(producer.push_cycle(&synthetic_record(k, cfg.cycle.period_ns, 6)));
+    }
+    let summary = handle.finish().unwrap();
+    assert_eq!(summary.files.len(), 4, "{:?}", summary.files);
+    let mut total = 0;
+    for (i, f) in summary.files.iter().enumerate() {
+        assert_eq!(f, &dir.join("rot").join(format!("rot_{i}.mcap")));
+        let one = inspect::load(f, Window::default()).unwrap();
+        assert!(one.complete());
+        assert_eq!(one.metadata["session"], "rot");
+        assert!(one.config_toml.is_some(), "file {i} has its config attachment");
+        assert_eq!(one.controller.len(), one.joint_states.len());
+        assert_eq!(one.joint_names.len(), 6, "file {i} has its own metadata");
+        total += one.controller.len() as u64;
+    }
+    assert_eq!(total, n);
+    let whole = inspect::summarise(&inspect::load(&dir.join("rot"), Window::default()).unwrap());
+    assert_eq!((whole.cycles_logged, whole.cycles_missing), (n, 0));
+    let window = inspect::load(&dir.join("rot"), Window { from_s: Some(1.0), to_s: Some(1.999) }).unwrap();
+    assert_eq!(window.controller.len(), 1000);
+    assert_eq!(window.controller[0].cycle, 1000);
+}
+
+#[test]
+fn deadline_miss_floods_are_summarised_in_rosout() {
+    let cfg = Config::default_config();
+    let dir = temp_dir("flood");
+    let (producer, handle) = logger::start(&cfg, &dir, info(&cfg, "flood")).unwrap();
+    let miss = |k: u64| EventRecord {
+        cycle: k,
+        scheduled_ns: k * 1_000_000,
+        level: EventLevel::Warn,
+        kind: EventKind::DeadlineMissed,
+        joint: NO_JOINT,
+        value: 1.0,
+        value2: 2.0e6,
+    };
+    for k in 0..100 {
+        assert!(producer.push_event(&miss(k)));
+    }
+    // The next window: the suppressed count is reported, then this one is shown.
+    assert!(producer.push_event(&miss(1500)));
+    let lost = EventRecord { joint: 1, kind: EventKind::JointLost, level: EventLevel::Error, value: 3.0, ..miss(1600) };
+    assert!(producer.push_event(&lost));
+    handle.finish().unwrap();
+    let log = inspect::load(&dir.join("flood"), Window::default()).unwrap();
+    let kinds: Vec<&str> = log.rosout.iter().map(|l| l.function.as_str()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "DeadlineMissed").count(), 11);
+    let suppressed: Vec<_> = log.rosout.iter().filter(|l| l.function == "Suppressed").collect();
+    assert_eq!(suppressed.len(), 1);
+    assert!(suppressed[0].msg.starts_with("90 "), "{}", suppressed[0].msg);
+    let lost = log.rosout.iter().find(|l| l.function == "JointLost").unwrap();
+    assert_eq!(lost.msg, "r_knee_pitch: lost after 3 missed replies");
+    assert_eq!(lost.level, 40);
+}
