@@ -11,7 +11,11 @@ use rtmaster_shared::config::{Config, DEFAULT_TOML};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "rtmaster", version, about = "1 kHz real-time joint master with TDC / ST-TDC, logging every cycle to MCAP")]
+#[command(
+    name = "rtmaster",
+    version,
+    about = "1 kHz real-time joint master with TDC / ST-TDC, logging every cycle to MCAP"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

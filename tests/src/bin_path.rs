@@ -18,7 +18,8 @@ pub fn rtmaster_bin() -> PathBuf {
     if !bin.exists() {
         let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
         let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        cmd.current_dir(&workspace).args(["build", "-p", "rtmaster", "--bin", "rtmaster"]);
+        cmd.current_dir(&workspace)
+            .args(["build", "-p", "rtmaster", "--bin", "rtmaster"]);
         if profile_dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }

@@ -73,16 +73,28 @@ fn every_cycle_comes_back_equal_and_in_order() {
         for ((name, got), want) in fields.iter().zip(&expected) {
             assert_eq!(*got, want.as_slice(), "cycle {i} {name}");
         }
-        assert_eq!(c.position_counts, j.iter().map(|x| x.position_counts).collect::<Vec<_>>());
-        assert_eq!(c.statusword, j.iter().map(|x| x.statusword).collect::<Vec<_>>());
+        assert_eq!(
+            c.position_counts,
+            j.iter().map(|x| x.position_counts).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            c.statusword,
+            j.iter().map(|x| x.statusword).collect::<Vec<_>>()
+        );
         assert_eq!(c.al_state, j.iter().map(|x| x.al_state).collect::<Vec<_>>());
 
         let t = &log.timing[i];
         assert_eq!((t.cycle, t.stamp_ns), (r.cycle, stamp));
-        assert_eq!((t.wake_latency_us * 1000.0).round() as i64, r.wake_latency_ns);
+        assert_eq!(
+            (t.wake_latency_us * 1000.0).round() as i64,
+            r.wake_latency_ns
+        );
         assert_eq!((t.compute_us * 1000.0).round() as u32, r.compute_ns);
         assert_eq!((t.round_trip_us * 1000.0).round() as u32, r.round_trip_ns);
-        assert_eq!((t.wkc_answered, t.wkc_expected, t.wkc_verdict), (r.wkc_answered, r.wkc_expected, r.wkc_verdict));
+        assert_eq!(
+            (t.wkc_answered, t.wkc_expected, t.wkc_verdict),
+            (r.wkc_answered, r.wkc_expected, r.wkc_verdict)
+        );
 
         let js = &log.joint_states[i];
         assert_eq!(js.stamp_ns, stamp);
@@ -99,7 +111,10 @@ fn every_cycle_comes_back_equal_and_in_order() {
 
     // The summary finds neither gaps nor drops, and the table is the shared computation's.
     let s = inspect::summarise(&log);
-    assert_eq!((s.cycles_logged, s.cycles_missing, s.log_drops_total), (n, 0, 0));
+    assert_eq!(
+        (s.cycles_logged, s.cycles_missing, s.log_drops_total),
+        (n, 0, 0)
+    );
     assert_eq!(s.tracking.joints.len(), joints);
     let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), joints);
     for r in &records {
@@ -107,6 +122,7 @@ fn every_cycle_comes_back_equal_and_in_order() {
     }
     let names: Vec<String> = cfg.joint_names().map(String::from).collect();
     assert_eq!(s.tracking, acc.finish(&names));
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -127,7 +143,10 @@ fn rotation_by_time_splits_into_self_contained_files() {
         let one = inspect::load(f, Window::default()).unwrap();
         assert!(one.complete());
         assert_eq!(one.metadata["session"], "rot");
-        assert!(one.config_toml.is_some(), "file {i} has its config attachment");
+        assert!(
+            one.config_toml.is_some(),
+            "file {i} has its config attachment"
+        );
         assert_eq!(one.controller.len(), one.joint_states.len());
         assert_eq!(one.joint_names.len(), 6, "file {i} has its own metadata");
         total += one.controller.len() as u64;
@@ -135,9 +154,17 @@ fn rotation_by_time_splits_into_self_contained_files() {
     assert_eq!(total, n);
     let whole = inspect::summarise(&inspect::load(&dir.join("rot"), Window::default()).unwrap());
     assert_eq!((whole.cycles_logged, whole.cycles_missing), (n, 0));
-    let window = inspect::load(&dir.join("rot"), Window { from_s: Some(1.0), to_s: Some(1.999) }).unwrap();
+    let window = inspect::load(
+        &dir.join("rot"),
+        Window {
+            from_s: Some(1.0),
+            to_s: Some(1.999),
+        },
+    )
+    .unwrap();
     assert_eq!(window.controller.len(), 1000);
     assert_eq!(window.controller[0].cycle, 1000);
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -159,16 +186,35 @@ fn deadline_miss_floods_are_summarised_in_rosout() {
     }
     // The next window: the suppressed count is reported, then this one is shown.
     assert!(producer.push_event(&miss(1500)));
-    let lost = EventRecord { joint: 1, kind: EventKind::JointLost, level: EventLevel::Error, value: 3.0, ..miss(1600) };
+    let lost = EventRecord {
+        joint: 1,
+        kind: EventKind::JointLost,
+        level: EventLevel::Error,
+        value: 3.0,
+        ..miss(1600)
+    };
     assert!(producer.push_event(&lost));
     handle.finish().unwrap();
     let log = inspect::load(&dir.join("flood"), Window::default()).unwrap();
     let kinds: Vec<&str> = log.rosout.iter().map(|l| l.function.as_str()).collect();
     assert_eq!(kinds.iter().filter(|k| **k == "DeadlineMissed").count(), 11);
-    let suppressed: Vec<_> = log.rosout.iter().filter(|l| l.function == "Suppressed").collect();
+    let suppressed: Vec<_> = log
+        .rosout
+        .iter()
+        .filter(|l| l.function == "Suppressed")
+        .collect();
     assert_eq!(suppressed.len(), 1);
-    assert!(suppressed[0].msg.starts_with("90 "), "{}", suppressed[0].msg);
-    let lost = log.rosout.iter().find(|l| l.function == "JointLost").unwrap();
+    assert!(
+        suppressed[0].msg.starts_with("90 "),
+        "{}",
+        suppressed[0].msg
+    );
+    let lost = log
+        .rosout
+        .iter()
+        .find(|l| l.function == "JointLost")
+        .unwrap();
     assert_eq!(lost.msg, "r_knee_pitch: lost after 3 missed replies");
     assert_eq!(lost.level, 40);
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -112,9 +112,15 @@ fn stalled_logger_makes_the_producer_count_drops_without_waiting_or_allocating()
     assert_eq!(allocations, 0, "push_cycle / push_event allocated");
     assert_eq!(accepted, 1_000, "exactly the queue's capacity is accepted");
     assert_eq!(producer.cycle_drops_total(), 500);
-    assert_eq!(producer.event_drops_total(), 5_000 - logger::EVENT_QUEUE_CAPACITY as u64);
+    assert_eq!(
+        producer.event_drops_total(),
+        5_000 - logger::EVENT_QUEUE_CAPACITY as u64
+    );
     // Returning at all proves no push waited for the stalled logger; bound it loosely anyway.
-    assert!(elapsed < Duration::from_secs(2), "pushes took {elapsed:?}, slowest {slowest:?}");
+    assert!(
+        elapsed < Duration::from_secs(2),
+        "pushes took {elapsed:?}, slowest {slowest:?}"
+    );
 
     // Release the logger; once it has drained, a later record carries the drop total.
     stalled.store(false, Ordering::Release);
@@ -125,7 +131,10 @@ fn stalled_logger_makes_the_producer_count_drops_without_waiting_or_allocating()
         if producer.push_cycle(&r) {
             break;
         }
-        assert!(Instant::now() < deadline, "logger never drained after the stall");
+        assert!(
+            Instant::now() < deadline,
+            "logger never drained after the stall"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     let summary = handle.finish().unwrap();
@@ -138,4 +147,5 @@ fn stalled_logger_makes_the_producer_count_drops_without_waiting_or_allocating()
     assert_eq!(s.log_drops_total, summary.cycle_drops);
     // cycles 1000..=1999 never reached the log: 500 dropped, 500 never produced.
     assert_eq!(s.gaps, vec![[1_000, 1_999]]);
+    std::fs::remove_dir_all(&dir).ok();
 }

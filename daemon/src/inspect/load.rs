@@ -72,14 +72,16 @@ pub fn load(path: &Path, window: Window) -> Result<Log, String> {
                 log.end_metadata = Some(metadata);
             }
             Item::Attachment { name, data, .. } if name == "config.toml" => {
-                log.config_toml.get_or_insert_with(|| String::from_utf8_lossy(&data).into_owned());
+                log.config_toml
+                    .get_or_insert_with(|| String::from_utf8_lossy(&data).into_owned());
             }
             Item::Message { header, data } => {
                 if log.period_ns == 0 {
                     apply_metadata(&mut log);
                 }
                 let Some(t) = topics.get(&header.channel_id) else {
-                    log.decode_errors.push(format!("message on unknown channel {}", header.channel_id));
+                    log.decode_errors
+                        .push(format!("message on unknown channel {}", header.channel_id));
                     return;
                 };
                 *log.topic_counts.entry(t.clone()).or_default() += 1;
@@ -103,10 +105,18 @@ pub fn load(path: &Path, window: Window) -> Result<Log, String> {
 fn apply_metadata(log: &mut Log) {
     let m = &log.metadata;
     log.period_ns = m.get("period_ns").and_then(|v| v.parse().ok()).unwrap_or(0);
-    log.start_wall_ns = m.get("start_wall_ns").and_then(|v| v.parse().ok()).unwrap_or(0);
+    log.start_wall_ns = m
+        .get("start_wall_ns")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
     log.joint_names = m
         .get("joints")
-        .map(|j| j.split(',').filter(|s| !s.is_empty()).map(str::to_string).collect())
+        .map(|j| {
+            j.split(',')
+                .filter(|s| !s.is_empty())
+                .map(str::to_string)
+                .collect()
+        })
         .unwrap_or_default();
 }
 
@@ -114,10 +124,14 @@ fn decode_into(log: &mut Log, t: &str, data: &[u8]) -> Result<(), String> {
     let e = |e: rtmaster_shared::cdr::CdrError| e.to_string();
     match t {
         topic::JOINT_STATES => log.joint_states.push(decode::joint_state(data).map_err(e)?),
-        topic::CONTROLLER_STATE => log.controller.push(decode::controller_state(data).map_err(e)?),
+        topic::CONTROLLER_STATE => log
+            .controller
+            .push(decode::controller_state(data).map_err(e)?),
         topic::CYCLE_TIMING => log.timing.push(decode::cycle_timing(data).map_err(e)?),
         topic::ROSOUT => log.rosout.push(decode::log(data).map_err(e)?),
-        topic::DIAGNOSTICS => log.diagnostics.push(decode::diagnostic_array(data).map_err(e)?),
+        topic::DIAGNOSTICS => log
+            .diagnostics
+            .push(decode::diagnostic_array(data).map_err(e)?),
         _ => {}
     }
     Ok(())

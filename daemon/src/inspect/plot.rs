@@ -10,7 +10,9 @@ type Series<'a> = (&'a str, Box<dyn Fn(usize, usize) -> f64 + 'a>);
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     if !lo.is_finite() {
         return (-1.0, 1.0);
     }
@@ -23,14 +25,34 @@ fn err(e: impl std::fmt::Display) -> String {
 }
 
 fn joint_plot(log: &Log, joint: usize, path: &Path) -> Result<(), String> {
-    let name = log.joint_names.get(joint).cloned().unwrap_or_else(|| format!("joint{joint}"));
-    let time: Vec<f64> = log.controller.iter().map(|m| log.time_s(m.stamp_ns)).collect();
+    let name = log
+        .joint_names
+        .get(joint)
+        .cloned()
+        .unwrap_or_else(|| format!("joint{joint}"));
+    let time: Vec<f64> = log
+        .controller
+        .iter()
+        .map(|m| log.time_s(m.stamp_ns))
+        .collect();
     let (t0, t1) = range(time.iter().copied());
     let series: [Series<'_>; 4] = [
-        ("tracking error e [1e-3 deg]", Box::new(|k, j| log.controller[k].error_rad[j].to_degrees() * 1e3)),
-        ("gain M [kg m^2]", Box::new(|k, j| log.controller[k].gain_kgm2[j])),
-        ("sliding variable s", Box::new(|k, j| log.controller[k].sliding[j])),
-        ("torque command [N m]", Box::new(|k, j| log.controller[k].torque_cmd_nm[j])),
+        (
+            "tracking error e [1e-3 deg]",
+            Box::new(|k, j| log.controller[k].error_rad[j].to_degrees() * 1e3),
+        ),
+        (
+            "gain M [kg m^2]",
+            Box::new(|k, j| log.controller[k].gain_kgm2[j]),
+        ),
+        (
+            "sliding variable s",
+            Box::new(|k, j| log.controller[k].sliding[j]),
+        ),
+        (
+            "torque command [N m]",
+            Box::new(|k, j| log.controller[k].torque_cmd_nm[j]),
+        ),
     ];
     let root = BitMapBackend::new(path, (1200, 1200)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -47,7 +69,10 @@ fn joint_plot(log: &Log, joint: usize, path: &Path) -> Result<(), String> {
             .map_err(err)?;
         chart.configure_mesh().x_desc("t [s]").draw().map_err(err)?;
         chart
-            .draw_series(LineSeries::new((0..n).map(|k| (time[k], value(k, joint))), &BLUE))
+            .draw_series(LineSeries::new(
+                (0..n).map(|k| (time[k], value(k, joint))),
+                &BLUE,
+            ))
             .map_err(err)?;
     }
     root.present().map_err(err)
@@ -96,7 +121,11 @@ pub fn plot(log: &Log, dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
     let joints = log.controller[0].error_rad.len();
     for j in 0..joints {
-        let name = log.joint_names.get(j).cloned().unwrap_or_else(|| format!("joint{j}"));
+        let name = log
+            .joint_names
+            .get(j)
+            .cloned()
+            .unwrap_or_else(|| format!("joint{j}"));
         let path = dir.join(format!("joint_{name}.png"));
         joint_plot(log, j, &path)?;
         written.push(path);

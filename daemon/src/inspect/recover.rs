@@ -28,7 +28,8 @@ pub struct Recovered {
 
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
     let files = read::log_files(input)?;
-    let e = |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
+    let e =
+        |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
     let file = File::create(output).map_err(|x| e("create", &x))?;
     let mut writer: Writer<BufWriter<File>> = crate::logger::write_options(3)
         .create(BufWriter::new(file))
@@ -44,12 +45,29 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
             }
             let r: Result<(), String> = (|| {
                 match item {
-                    Item::Schema { id, name, encoding, data } => {
-                        let new = writer.add_schema(&name, &encoding, &data).map_err(|x| e("schema", &x))?;
+                    Item::Schema {
+                        id,
+                        name,
+                        encoding,
+                        data,
+                    } => {
+                        let new = writer
+                            .add_schema(&name, &encoding, &data)
+                            .map_err(|x| e("schema", &x))?;
                         schemas.insert(id, new);
                     }
-                    Item::Channel { id, schema_id, topic, message_encoding, metadata } => {
-                        let sid = if schema_id == 0 { 0 } else { *schemas.get(&schema_id).ok_or("channel before its schema")? };
+                    Item::Channel {
+                        id,
+                        schema_id,
+                        topic,
+                        message_encoding,
+                        metadata,
+                    } => {
+                        let sid = if schema_id == 0 {
+                            0
+                        } else {
+                            *schemas.get(&schema_id).ok_or("channel before its schema")?
+                        };
                         let new = writer
                             .add_channel(sid, &topic, &message_encoding, &metadata)
                             .map_err(|x| e("channel", &x))?;
@@ -60,17 +78,37 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
                             return Ok(());
                         };
                         writer
-                            .write_to_known_channel(&MessageHeader { channel_id: ch, ..header }, &data)
+                            .write_to_known_channel(
+                                &MessageHeader {
+                                    channel_id: ch,
+                                    ..header
+                                },
+                                &data,
+                            )
                             .map_err(|x| e("write", &x))?;
                         out.messages += 1;
                     }
                     Item::Metadata { name, metadata } => {
-                        writer.write_metadata(&Metadata { name, metadata }).map_err(|x| e("metadata", &x))?;
+                        writer
+                            .write_metadata(&Metadata { name, metadata })
+                            .map_err(|x| e("metadata", &x))?;
                         out.metadata += 1;
                     }
-                    Item::Attachment { log_time, create_time, name, media_type, data } => {
+                    Item::Attachment {
+                        log_time,
+                        create_time,
+                        name,
+                        media_type,
+                        data,
+                    } => {
                         writer
-                            .attach(&Attachment { log_time, create_time, name, media_type, data: Cow::Owned(data) })
+                            .attach(&Attachment {
+                                log_time,
+                                create_time,
+                                name,
+                                media_type,
+                                data: Cow::Owned(data),
+                            })
                             .map_err(|x| e("attachment", &x))?;
                         out.attachments += 1;
                     }
@@ -92,14 +130,27 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
         .write_metadata(&Metadata {
             name: "rtmaster_recovered".into(),
             metadata: BTreeMap::from([
-                ("sources".to_string(), files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(",")),
+                (
+                    "sources".to_string(),
+                    files
+                        .iter()
+                        .map(|p| p.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(","),
+                ),
                 ("messages".to_string(), out.messages.to_string()),
-                ("incomplete_sources".to_string(), out.incomplete_inputs.len().to_string()),
+                (
+                    "incomplete_sources".to_string(),
+                    out.incomplete_inputs.len().to_string(),
+                ),
             ]),
         })
         .map_err(|x| e("metadata", &x))?;
     writer.finish().map_err(|x| e("finish", &x))?;
-    let file = writer.into_inner().into_inner().map_err(|x| e("flush", &x.error()))?;
+    let file = writer
+        .into_inner()
+        .into_inner()
+        .map_err(|x| e("flush", &x.error()))?;
     file.sync_all().map_err(|x| e("fsync", &x))?;
     Ok(out)
 }
@@ -107,7 +158,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
 pub fn main(args: RecoverArgs) -> Result<(), String> {
     let r = recover(&args.input, &args.output)?;
     for p in &r.incomplete_inputs {
-        println!("{}: incomplete (no footer); copied every readable message", p.display());
+        println!(
+            "{}: incomplete (no footer); copied every readable message",
+            p.display()
+        );
     }
     println!(
         "{}: {} messages, {} metadata, {} attachments; finished and indexed",

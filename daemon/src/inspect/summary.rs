@@ -94,7 +94,10 @@ pub fn joint_cycles(msg: &ControllerStateMsg) -> Vec<JointCycle> {
 /// Table 1 from the logged encoder-measured error: the same `TrackingAccumulator` `sim` uses,
 /// fed the same f64 values in cycle order, so both print the same digits.
 pub fn tracking(log: &Log) -> TrackingTable {
-    let joints = log.joint_names.len().max(log.controller.first().map_or(0, |m| m.error_rad.len()));
+    let joints = log
+        .joint_names
+        .len()
+        .max(log.controller.first().map_or(0, |m| m.error_rad.len()));
     let period_s = log.period_ns.max(1) as f64 * 1e-9;
     let mut acc = TrackingAccumulator::new(period_s, joints);
     for m in &log.controller {
@@ -214,10 +217,16 @@ pub fn render(s: &Summary) -> String {
         } else {
             format!(
                 "INCOMPLETE (no footer: writer did not finish{}) - `rtmaster recover` makes a finished copy",
-                f.error.as_deref().map(|e| format!("; stopped at: {e}")).unwrap_or_default()
+                f.error
+                    .as_deref()
+                    .map(|e| format!("; stopped at: {e}"))
+                    .unwrap_or_default()
             )
         };
-        line(format!("file      {}  {} messages  {state}", f.path, f.messages));
+        line(format!(
+            "file      {}  {} messages  {state}",
+            f.path, f.messages
+        ));
     }
     let m = |k: &str| s.metadata.get(k).cloned().unwrap_or_default();
     line(format!(

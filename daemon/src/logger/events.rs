@@ -39,7 +39,10 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
         ),
         EventKind::JointLost => format!("{joint}: lost after {} missed replies", ev.value),
         EventKind::JointRecovered => {
-            format!("{joint}: answered again, back in OP after {} cycles lost", ev.value)
+            format!(
+                "{joint}: answered again, back in OP after {} cycles lost",
+                ev.value
+            )
         }
         EventKind::QuickStop => format!("quick stop of the other joints ({joint} lost)"),
         EventKind::DeadlineMissed => format!(

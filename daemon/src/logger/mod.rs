@@ -208,7 +208,14 @@ pub fn start_with_hook(
         EVENT_QUEUE_CAPACITY,
     ));
     let shared = Arc::new(Shared::default());
-    let logger = Logger::new(settings, info, config_toml, queues.clone(), shared.clone(), first);
+    let logger = Logger::new(
+        settings,
+        info,
+        config_toml,
+        queues.clone(),
+        shared.clone(),
+        first,
+    );
     let thread = std::thread::Builder::new()
         .name("rtmaster-logger".into())
         .spawn(move || logger.run(before_drain))?;

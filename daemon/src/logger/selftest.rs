@@ -4,7 +4,9 @@
 
 use super::{LogProducer, RunInfo};
 use rtmaster_shared::config::Config;
-use rtmaster_shared::record::{CycleRecord, EventKind, EventLevel, EventRecord, JointCycle, NO_JOINT};
+use rtmaster_shared::record::{
+    CycleRecord, EventKind, EventLevel, EventRecord, JointCycle, NO_JOINT,
+};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -140,7 +142,13 @@ fn feed(
     } else {
         0
     };
-    producer.push_event(&event(0, period_ns, EventLevel::Info, EventKind::RunStarted, period_ns as f64));
+    producer.push_event(&event(
+        0,
+        period_ns,
+        EventLevel::Info,
+        EventKind::RunStarted,
+        period_ns as f64,
+    ));
     for k in 0..args.cycles {
         if real_time {
             sleep_until_mono_ns(info.start_mono_ns + k * wall_period_ns);
@@ -149,7 +157,13 @@ fn feed(
         rec.log_drops_total = producer.cycle_drops_total();
         if k == 100 {
             for _ in 0..args.miss_flood {
-                let mut ev = event(k, period_ns, EventLevel::Warn, EventKind::DeadlineMissed, 1.0);
+                let mut ev = event(
+                    k,
+                    period_ns,
+                    EventLevel::Warn,
+                    EventKind::DeadlineMissed,
+                    1.0,
+                );
                 ev.value2 = 1.2e6;
                 producer.push_event(&ev);
             }
@@ -158,7 +172,13 @@ fn feed(
         producer.push_cycle(&rec);
         push_ns.push(t0.elapsed().as_nanos() as u64);
     }
-    let end = event(args.cycles, period_ns, EventLevel::Info, EventKind::RunFinished, args.cycles as f64);
+    let end = event(
+        args.cycles,
+        period_ns,
+        EventLevel::Info,
+        EventKind::RunFinished,
+        args.cycles as f64,
+    );
     producer.push_event(&end);
 }
 
@@ -167,8 +187,17 @@ pub fn main(args: Args) -> Result<(), String> {
     if let Some(d) = &args.dir {
         cfg.log.dir = d.display().to_string();
     }
-    let clock = if args.rate_hz > 0.0 { "realtime" } else { "as-fast-as-possible" };
-    let info = RunInfo::from_config(&cfg, &args.session, clock, "log-selftest: normal priority, no pinning");
+    let clock = if args.rate_hz > 0.0 {
+        "realtime"
+    } else {
+        "as-fast-as-possible"
+    };
+    let info = RunInfo::from_config(
+        &cfg,
+        &args.session,
+        clock,
+        "log-selftest: normal priority, no pinning",
+    );
     let joints = info.joint_names.len();
     let dir = PathBuf::from(&cfg.log.dir);
     let (producer, handle) =

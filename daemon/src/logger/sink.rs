@@ -2,7 +2,7 @@
 //! and finished with its result checked.
 
 use super::RunInfo;
-use mcap::records::{Metadata, MessageHeader};
+use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 use rtmaster_shared::cdr::schema::{self, MessageType, topic};
 use std::borrow::Cow;

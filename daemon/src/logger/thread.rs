@@ -49,7 +49,11 @@ impl Settings {
             zstd_level: cfg.log.zstd_level,
             flush_interval: Duration::from_millis(cfg.log.flush_interval_ms.clamp(1, 500) as u64),
             rotate_size_bytes: cfg.log.rotate_size_mb.saturating_mul(1 << 20).max(1 << 20),
-            rotate_interval_ns: cfg.log.rotate_interval_s.saturating_mul(1_000_000_000).max(1),
+            rotate_interval_ns: cfg
+                .log
+                .rotate_interval_s
+                .saturating_mul(1_000_000_000)
+                .max(1),
         }
     }
 }
@@ -170,7 +174,13 @@ impl Logger {
         self.summary.logger_cpu_ns = thread_cpu_ns() - cpu_start_ns;
         self.summary.bytes_written = self.bytes_in_finished_files;
         self.summary.flush_max_ns = self.flush_max.as_nanos() as u64;
-        match self.shared.error.lock().unwrap_or_else(|p| p.into_inner()).clone() {
+        match self
+            .shared
+            .error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+        {
             Some(e) => Err(e),
             None => Ok(self.summary),
         }
@@ -263,7 +273,10 @@ impl Logger {
         };
         let end = BTreeMap::from([
             ("messages".to_string(), file.messages.to_string()),
-            ("cycles_written_total".to_string(), self.summary.cycles_written.to_string()),
+            (
+                "cycles_written_total".to_string(),
+                self.summary.cycles_written.to_string(),
+            ),
             (
                 "log_drops_total".to_string(),
                 self.queues.cycle_drops.load(Ordering::Relaxed).to_string(),
@@ -290,7 +303,9 @@ impl Logger {
     fn write_suppressed(&mut self, count: u64) -> Result<(), String> {
         let at = EventRecord {
             cycle: 0,
-            scheduled_ns: self.next_diagnostics_ns.saturating_sub(DIAGNOSTICS_PERIOD_NS),
+            scheduled_ns: self
+                .next_diagnostics_ns
+                .saturating_sub(DIAGNOSTICS_PERIOD_NS),
             level: rtmaster_shared::record::EventLevel::Warn,
             kind: rtmaster_shared::record::EventKind::Suppressed,
             joint: rtmaster_shared::record::NO_JOINT,
@@ -347,14 +362,23 @@ impl Logger {
         let file_bytes = file.size_bytes();
         let values = [
             ("queue_len", self.queues.cycles.len().to_string()),
-            ("queue_high_water", self.summary.queue_high_water.to_string()),
+            (
+                "queue_high_water",
+                self.summary.queue_high_water.to_string(),
+            ),
             ("queue_capacity", self.queues.cycles.capacity().to_string()),
             ("log_drops_total", drops.to_string()),
             ("event_drops_total", event_drops.to_string()),
             ("cycles_written", self.summary.cycles_written.to_string()),
             ("flush_count", self.flush_count.to_string()),
-            ("flush_last_ms", format!("{:.3}", self.flush_last.as_secs_f64() * 1e3)),
-            ("flush_max_ms", format!("{:.3}", self.flush_max.as_secs_f64() * 1e3)),
+            (
+                "flush_last_ms",
+                format!("{:.3}", self.flush_last.as_secs_f64() * 1e3),
+            ),
+            (
+                "flush_max_ms",
+                format!("{:.3}", self.flush_max.as_secs_f64() * 1e3),
+            ),
             ("file_bytes", file_bytes.to_string()),
             (
                 "bytes_written_total",

@@ -1,0 +1,61 @@
+//! Runs tests/python/test_mcap_python.py (pytest, `mcap` + `mcap-ros2-support`) on a freshly
+//! written log and rtmaster's own CSV export of it. Needs `python3 -m pip install mcap
+//! mcap-ros2-support pytest` (.ci/run installs them); missing modules fail the test.
+
+use rtmaster_system_tests::bin_path::{rtmaster_bin, temp_dir};
+use std::path::PathBuf;
+use std::process::Command;
+
+const CYCLES: u32 = 3_000;
+const MISS_FLOOD: u32 = 30;
+
+fn run(cmd: &mut Command) {
+    let out = cmd.output().expect("spawn");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn python_readers_decode_every_message_and_agree_with_inspect_csv() {
+    let dir = temp_dir("python");
+    run(Command::new(rtmaster_bin())
+        .args(["log-selftest", "--rate-hz", "0", "--session", "py"])
+        .args([
+            "--cycles",
+            &CYCLES.to_string(),
+            "--miss-flood",
+            &MISS_FLOOD.to_string(),
+        ])
+        .arg("--dir")
+        .arg(&dir));
+    let file = dir.join("py").join("py_0.mcap");
+    let csv_dir = dir.join("csv");
+    std::fs::create_dir_all(&csv_dir).unwrap();
+    for topic in [
+        "/joint_states",
+        "/rtmaster/controller_state",
+        "/rtmaster/cycle_timing",
+        "/rosout",
+    ] {
+        let name = format!("{}.csv", topic.trim_start_matches('/').replace('/', "_"));
+        run(Command::new(rtmaster_bin())
+            .arg("inspect")
+            .arg(&file)
+            .arg("--csv")
+            .arg(csv_dir.join(name))
+            .args(["--topic", topic]));
+    }
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/test_mcap_python.py");
+    run(Command::new("python3")
+        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg(&script)
+        .env("RTMASTER_MCAP", &file)
+        .env("RTMASTER_CSV_DIR", &csv_dir)
+        .env("RTMASTER_CYCLES", CYCLES.to_string())
+        .env("RTMASTER_MISS_FLOOD", MISS_FLOOD.to_string()));
+    std::fs::remove_dir_all(&dir).ok();
+}
