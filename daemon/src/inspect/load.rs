@@ -62,11 +62,9 @@ pub fn load(path: &Path, window: Window) -> Result<Log, String> {
             Item::Channel { id, topic, .. } => {
                 topics.insert(id, topic);
             }
-            Item::Metadata { name, metadata } if name == "rtmaster" => {
-                if first_meta {
-                    log.metadata = metadata;
-                    first_meta = false;
-                }
+            Item::Metadata { name, metadata } if name == "rtmaster" && first_meta => {
+                log.metadata = metadata;
+                first_meta = false;
             }
             Item::Metadata { name, metadata } if name == "rtmaster_end" => {
                 log.end_metadata = Some(metadata);
