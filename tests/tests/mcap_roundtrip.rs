@@ -218,3 +218,28 @@ fn deadline_miss_floods_are_summarised_in_rosout() {
     assert_eq!(lost.level, 40);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn plots_are_written_as_png() {
+    let cfg = Config::default_config();
+    let dir = temp_dir("plot");
+    let (producer, handle) = logger::start(&cfg, &dir, info(&cfg, "plot")).unwrap();
+    for k in 0..800 {
+        assert!(producer.push_cycle(&synthetic_record(k, cfg.cycle.period_ns, 6)));
+    }
+    handle.finish().unwrap();
+    let log = inspect::load(&dir.join("plot"), Window::default()).unwrap();
+    let written = inspect::plot::plot(&log, &dir.join("png")).unwrap();
+    assert_eq!(written.len(), 7, "{written:?}");
+    assert!(written.last().unwrap().ends_with("latency_histogram.png"));
+    for p in &written {
+        let bytes = std::fs::read(p).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", p.display());
+        assert!(
+            bytes.len() > 10_000,
+            "{} is suspiciously small",
+            p.display()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
