@@ -48,6 +48,8 @@ fn write_error_raises_the_alarm_and_producer_keeps_pushing() {
     }
     assert!(t0.elapsed() < Duration::from_secs(2));
     assert!(producer.cycle_drops_total() - before >= 3_000);
+    // A caller that waits for room (sim) is not stuck either: it gets a drop once logging stopped.
+    assert!(!producer.push_cycle_waiting(&synthetic_record(k + 5_000, period, 6)));
     let result = handle.finish();
     assert_eq!(result.unwrap_err(), error);
     std::fs::remove_dir_all(&dir).ok();

@@ -243,3 +243,20 @@ fn plots_are_written_as_png() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn waiting_push_loses_nothing_even_with_a_tiny_queue() {
+    let mut cfg = Config::default_config();
+    cfg.log.queue_capacity_cycles = 16;
+    let dir = temp_dir("waiting");
+    let (producer, handle) = logger::start(&cfg, &dir, info(&cfg, "wait")).unwrap();
+    let n = 3_000u64;
+    for k in 0..n {
+        assert!(producer.push_cycle_waiting(&synthetic_record(k, cfg.cycle.period_ns, 6)));
+    }
+    let summary = handle.finish().unwrap();
+    assert_eq!((summary.cycles_written, summary.cycle_drops), (n, 0));
+    let s = inspect::summarise(&inspect::load(&dir.join("wait"), Window::default()).unwrap());
+    assert_eq!((s.cycles_logged, s.cycles_missing), (n, 0));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -10,6 +10,8 @@
 //! rec.log_drops_total = producer.cycle_drops_total();
 //! producer.push_cycle(&rec);
 //! producer.push_event(&ev);            // rare events; text is rendered by the logger
+//! // `sim` / lockstep (no deadline, faster than real time): wait for room instead of dropping
+//! producer.push_cycle_waiting(&rec);
 //! if handle.failed() { /* alarm already printed on stderr; keep running */ }
 //! // after the loop:
 //! let summary = handle.finish()?;      // drains, writes footers, fsyncs; Err if any write failed

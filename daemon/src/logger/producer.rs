@@ -7,7 +7,8 @@
 use crossbeam::queue::ArrayQueue;
 use rtmaster_shared::record::{CycleRecord, EventRecord};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
 
 /// Shared between the producer(s) and the logger thread.
 #[derive(Debug)]
@@ -16,6 +17,8 @@ pub(crate) struct Queues {
     pub events: ArrayQueue<EventRecord>,
     pub cycle_drops: AtomicU64,
     pub event_drops: AtomicU64,
+    /// Set by the logger thread when it stops writing for good (error or finish).
+    pub closed: AtomicBool,
 }
 
 impl Queues {
@@ -26,6 +29,7 @@ impl Queues {
             events: ArrayQueue::new(event_capacity),
             cycle_drops: AtomicU64::new(0),
             event_drops: AtomicU64::new(0),
+            closed: AtomicBool::new(false),
         };
         while q.cycles.push(CycleRecord::default()).is_ok() {}
         while q.cycles.pop().is_some() {}
@@ -58,6 +62,36 @@ impl LogProducer {
             self.queues.event_drops.fetch_add(1, Ordering::Relaxed);
         }
         ok
+    }
+
+    /// For callers without a deadline (`sim`, lockstep runs faster than real time): waits for
+    /// room instead of dropping, so the log holds every cycle. Returns `false` (a counted drop)
+    /// only once the logger has stopped writing (failed or finished). Not for the RT thread.
+    pub fn push_cycle_waiting(&self, rec: &CycleRecord) -> bool {
+        loop {
+            if self.queues.cycles.push(*rec).is_ok() {
+                return true;
+            }
+            if self.queues.closed.load(Ordering::Acquire) {
+                self.queues.cycle_drops.fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// As [`push_cycle_waiting`](Self::push_cycle_waiting), for events.
+    pub fn push_event_waiting(&self, ev: &EventRecord) -> bool {
+        loop {
+            if self.queues.events.push(*ev).is_ok() {
+                return true;
+            }
+            if self.queues.closed.load(Ordering::Acquire) {
+                self.queues.event_drops.fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 
     /// Cycle records dropped so far: what the RT side writes into `CycleRecord::log_drops_total`,

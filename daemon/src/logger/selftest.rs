@@ -15,7 +15,8 @@ pub struct Args {
     /// Cycles to log.
     #[arg(long, default_value_t = 10_000)]
     pub cycles: u64,
-    /// Cycle rate in real time; 0 = as fast as possible (record times still k × period).
+    /// Cycle rate in real time; 0 = as fast as the logger takes them (waiting pushes, no drops;
+    /// record times still k × period). Push figures are meaningful in real time only.
     #[arg(long, default_value_t = 1000.0)]
     pub rate_hz: f64,
     /// Output folder (the session folder is created inside); default: the config's log.dir.
@@ -169,7 +170,11 @@ fn feed(
             }
         }
         let t0 = Instant::now();
-        producer.push_cycle(&rec);
+        if real_time {
+            producer.push_cycle(&rec);
+        } else {
+            producer.push_cycle_waiting(&rec);
+        }
         push_ns.push(t0.elapsed().as_nanos() as u64);
     }
     let end = event(

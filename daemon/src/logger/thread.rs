@@ -140,6 +140,7 @@ impl Logger {
         eprintln!("rtmaster: ALARM: logging stopped: {message}");
         *self.shared.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(message);
         self.shared.failed.store(true, Ordering::Release);
+        self.queues.closed.store(true, Ordering::Release);
         // The file stays footer-less; `rtmaster recover` salvages it.
         self.file = None;
     }
@@ -169,6 +170,7 @@ impl Logger {
         {
             self.fail(e);
         }
+        self.queues.closed.store(true, Ordering::Release);
         self.summary.cycle_drops = self.queues.cycle_drops.load(Ordering::Relaxed);
         self.summary.event_drops = self.queues.event_drops.load(Ordering::Relaxed);
         self.summary.logger_cpu_ns = thread_cpu_ns() - cpu_start_ns;
