@@ -30,6 +30,12 @@ pub struct Args {
     /// Push this many DeadlineMissed events at cycle 100 (exercises the rate limit).
     #[arg(long, default_value_t = 0)]
     pub miss_flood: u32,
+    /// Run the producer SCHED_FIFO at this priority, pinned to --cpu, memory locked (0 = normal
+    /// thread). Refusals are reported and recorded in the metadata.
+    #[arg(long, default_value_t = 0)]
+    pub rt_priority: i32,
+    #[arg(long, default_value_t = 1)]
+    pub cpu: usize,
     /// Print the figures as one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -187,6 +193,43 @@ fn feed(
     producer.push_event(&end);
 }
 
+/// Applies the RT settings to the calling thread; returns what is in force, for the metadata.
+fn make_real_time(priority: i32, cpu: usize) -> String {
+    if priority <= 0 {
+        return "producer: normal priority, not pinned".into();
+    }
+    let mut in_force = Vec::new();
+    // SAFETY: plain libc calls on the calling thread with values we own.
+    unsafe {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 {
+            in_force.push(format!("SCHED_FIFO {priority}"));
+        } else {
+            eprintln!(
+                "log-selftest: SCHED_FIFO {priority} refused: {}",
+                std::io::Error::last_os_error()
+            );
+            in_force.push("SCHED_FIFO refused".into());
+        }
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+            in_force.push(format!("CPU {cpu}"));
+        } else {
+            eprintln!("log-selftest: pinning to CPU {cpu} refused");
+            in_force.push("not pinned".into());
+        }
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
+            in_force.push("mlockall".into());
+        } else {
+            in_force.push("mlockall refused".into());
+        }
+    }
+    format!("producer: {}", in_force.join(", "))
+}
+
 pub fn main(args: Args) -> Result<(), String> {
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(d) = &args.dir {
@@ -197,12 +240,10 @@ pub fn main(args: Args) -> Result<(), String> {
     } else {
         "as-fast-as-possible"
     };
-    let info = RunInfo::from_config(
-        &cfg,
-        &args.session,
-        clock,
-        "log-selftest: normal priority, no pinning",
-    );
+    // The logger thread started below inherits these settings and drops them itself
+    // (SCHED_OTHER, CPU 0): the same situation as a daemon starting it from its RT thread.
+    let rt = make_real_time(args.rt_priority, args.cpu);
+    let info = RunInfo::from_config(&cfg, &args.session, clock, &rt);
     let joints = info.joint_names.len();
     let dir = PathBuf::from(&cfg.log.dir);
     let (producer, handle) =
@@ -232,7 +273,9 @@ pub fn main(args: Args) -> Result<(), String> {
         "gb_per_hour_at_rate": bytes_per_cycle * rate_hz * 3600.0 / 1e9,
         "push_ns_p50": percentile(&push_ns, 50.0),
         "push_ns_p99": percentile(&push_ns, 99.0),
+        "push_ns_p99_9": percentile(&push_ns, 99.9),
         "push_ns_max": push_ns.last().copied().unwrap_or(0),
+        "pushes_over_10us": push_ns.iter().filter(|&&n| n > 10_000).count(),
         "queue_high_water": summary.queue_high_water,
         "flush_max_ms": summary.flush_max_ns as f64 * 1e-6,
         "files": summary.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
