@@ -33,6 +33,17 @@ impl Queues {
         };
         while q.cycles.push(CycleRecord::default()).is_ok() {}
         while q.cycles.pop().is_some() {}
+        let blank = EventRecord {
+            cycle: 0,
+            scheduled_ns: 0,
+            level: rtmaster_shared::record::EventLevel::Debug,
+            kind: rtmaster_shared::record::EventKind::RunStarted,
+            joint: rtmaster_shared::record::NO_JOINT,
+            value: 0.0,
+            value2: 0.0,
+        };
+        while q.events.push(blank).is_ok() {}
+        while q.events.pop().is_some() {}
         q
     }
 }
