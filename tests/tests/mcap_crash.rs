@@ -31,18 +31,26 @@ fn wall_ns() -> u64 {
 #[test]
 fn killed_logger_leaves_a_readable_file_that_recover_finishes() {
     let dir = temp_dir("crash");
+    // A 100 ms flush period: far below what one 1 MiB chunk holds (~0.5 s of cycles), so the
+    // bound below fails if the time-based flush does not work.
+    let flush_ms = std::env::var("RTMASTER_TEST_FLUSH_MS").unwrap_or_else(|_| "100".into());
+    let default = Command::new(rtmaster_bin())
+        .args(["config", "--print-default"])
+        .output()
+        .unwrap();
+    let config = String::from_utf8(default.stdout).unwrap().replace(
+        "flush_interval_ms = 250",
+        &format!("flush_interval_ms = {flush_ms}"),
+    );
+    assert!(config.contains(&format!("flush_interval_ms = {flush_ms}")));
+    let config_path = dir.join("config.toml");
+    std::fs::write(&config_path, config).unwrap();
     let mut child = Command::new(rtmaster_bin())
-        .args([
-            "log-selftest",
-            "--cycles",
-            "600000",
-            "--rate-hz",
-            "1000",
-            "--session",
-            "crash",
-        ])
-        .arg("--dir")
+        .args(["log-selftest", "--cycles", "600000", "--rate-hz", "1000"])
+        .args(["--session", "crash", "--dir"])
         .arg(&dir)
+        .arg("--config")
+        .arg(&config_path)
         .stdout(Stdio::null())
         .spawn()
         .expect("start rtmaster log-selftest");
@@ -66,7 +74,7 @@ fn killed_logger_leaves_a_readable_file_that_recover_finishes() {
     assert_eq!(s["first_cycle"], 0);
     assert_eq!(s["cycles_missing"], 0);
     assert_eq!(s["last_cycle"].as_u64().unwrap() + 1, logged);
-    // Real time at 1 kHz: the cycles produced before the kill, less the 250 ms flush period,
+    // Real time at 1 kHz: the cycles produced before the kill, less the 100 ms flush period,
     // less slack for the logger's 5 ms poll and a busy 2-core machine.
     let start_ns: u64 = s["metadata"]["start_wall_ns"]
         .as_str()
@@ -74,9 +82,10 @@ fn killed_logger_leaves_a_readable_file_that_recover_finishes() {
         .parse()
         .unwrap();
     let produced = (killed_at_ns - start_ns) / 1_000_000;
+    eprintln!("logged {logged} of ~{produced} cycles produced before the kill");
     assert!(produced >= 2_000, "child ran {produced} ms");
     assert!(
-        logged + 250 + 300 >= produced,
+        logged + 100 + 150 >= produced,
         "only {logged} of ~{produced} cycles survived the kill"
     );
 
