@@ -38,6 +38,10 @@ enum Command {
     LogSelftest(logger::selftest::Args),
     /// Configuration tools.
     Config(ConfigArgs),
+    /// Ask the running daemon for joint states, WKC, latency and misses.
+    Status(master::StatusArgs),
+    /// Ask the running daemon to stop (joints to SAFE-OP, log finished).
+    Stop(master::StatusArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -74,6 +78,8 @@ fn main() -> ExitCode {
         Command::Recover(a) => inspect::recover::main(a),
         Command::LogSelftest(a) => logger::selftest::main(a),
         Command::Config(a) => config_main(a),
+        Command::Status(a) => master::status_main(a),
+        Command::Stop(a) => master::stop_main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,7 +2,7 @@
 //! `inspect` still reads (and calls incomplete), and `recover` turns into a finished file holding
 //! every cycle up to the last flush.
 
-use rtmaster_system_tests::bin_path::{rtmaster_bin, temp_dir};
+use rtmaster_system_tests::{rtmaster_bin, temp_dir};
 use std::process::{Command, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 

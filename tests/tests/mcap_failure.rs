@@ -4,7 +4,7 @@
 
 use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
 use rtmaster_shared::config::Config;
-use rtmaster_system_tests::bin_path::temp_dir;
+use rtmaster_system_tests::temp_dir;
 use std::time::{Duration, Instant};
 
 #[test]

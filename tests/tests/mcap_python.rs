@@ -2,7 +2,7 @@
 //! written log and rtmaster's own CSV export of it. Needs `python3 -m pip install mcap
 //! mcap-ros2-support pytest` (.ci/run installs them); missing modules fail the test.
 
-use rtmaster_system_tests::bin_path::{rtmaster_bin, temp_dir};
+use rtmaster_system_tests::{rtmaster_bin, temp_dir};
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -6,7 +6,7 @@ use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
 use rtmaster_shared::cdr::schema::topic;
 use rtmaster_shared::config::Config;
 use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
-use rtmaster_system_tests::bin_path::temp_dir;
+use rtmaster_system_tests::temp_dir;
 
 fn info(cfg: &Config, session: &str) -> RunInfo {
     let mut info = RunInfo::from_config(cfg, session, "lockstep", "test: none");

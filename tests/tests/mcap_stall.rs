@@ -6,7 +6,7 @@ use rtmaster::inspect::{self, Window};
 use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
 use rtmaster_shared::config::Config;
 use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
-use rtmaster_system_tests::bin_path::temp_dir;
+use rtmaster_system_tests::temp_dir;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::Arc;
