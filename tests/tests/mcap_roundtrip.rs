@@ -260,3 +260,53 @@ fn waiting_push_loses_nothing_even_with_a_tiny_queue() {
     assert_eq!((s.cycles_logged, s.cycles_missing), (n, 0));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn tracking_table_covers_the_control_phase_like_the_daemon() {
+    // Bus start-up cycles come first; RunStarted marks control cycle 0; the configuration's
+    // duration bounds the table. inspect must number cycles exactly as the daemon's drain does.
+    let mut cfg = Config::default_config();
+    cfg.cycle.duration_s = 1.0;
+    let dir = temp_dir("window");
+    let (producer, handle) = logger::start(&cfg, &dir, info(&cfg, "win")).unwrap();
+    let k0 = 300u64;
+    let period = cfg.cycle.period_ns;
+    let records: Vec<_> = (0..2_000).map(|k| synthetic_record(k, period, 6)).collect();
+    for r in &records {
+        if r.cycle == k0 {
+            assert!(producer.push_event(&EventRecord {
+                cycle: k0,
+                scheduled_ns: k0 * period,
+                level: EventLevel::Info,
+                kind: EventKind::RunStarted,
+                joint: NO_JOINT,
+                value: period as f64,
+                value2: 0.0,
+            }));
+        }
+        assert!(producer.push_cycle_waiting(r));
+    }
+    handle.finish().unwrap();
+    let log = inspect::load(&dir.join("win"), Window::default()).unwrap();
+    assert_eq!(inspect::summary::control_window(&log), (k0, Some(1_000)));
+    let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), 6);
+    for r in &records[k0 as usize..(k0 + 1_000) as usize] {
+        acc.push(r.cycle - k0, r.joints());
+    }
+    let names: Vec<String> = cfg.joint_names().map(String::from).collect();
+    let expected = acc.finish(&names);
+    let got = inspect::summarise(&log).tracking;
+    assert_eq!(got, expected);
+    assert_eq!(
+        got.render("t"),
+        expected.render("t"),
+        "same digits as the daemon/sim print"
+    );
+    let started = log
+        .rosout
+        .iter()
+        .find(|l| l.function == "RunStarted")
+        .unwrap();
+    assert_eq!(started.line as u64, k0);
+    std::fs::remove_dir_all(&dir).ok();
+}

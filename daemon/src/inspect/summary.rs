@@ -2,6 +2,7 @@
 
 use super::load::Log;
 use rtmaster_shared::cdr::decode::ControllerStateMsg;
+use rtmaster_shared::config::Config;
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
 use rtmaster_shared::record::JointCycle;
 use serde::Serialize;
@@ -45,6 +46,8 @@ pub struct FileSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct EventLine {
     pub time_s: f64,
+    /// Cycle of the event (the Log message's `line` field, mod 2³²).
+    pub cycle: u64,
     pub level: u8,
     pub kind: String,
     pub text: String,
@@ -91,17 +94,50 @@ pub fn joint_cycles(msg: &ControllerStateMsg) -> Vec<JointCycle> {
         .collect()
 }
 
-/// Table 1 from the logged encoder-measured error: the same `TrackingAccumulator` `sim` uses,
-/// fed the same f64 values in cycle order, so both print the same digits.
+/// The control phase in cycle numbers: (first control cycle, number of control cycles).
+///
+/// The daemon logs bus start-up cycles before the trajectory starts; its `RunStarted` event
+/// marks cycle k0 and its Table 1 covers control cycles kc = k − k0 < `cycle_count()` of the
+/// configuration in force. A log without `RunStarted` (e.g. `sim`) starts control at cycle 0.
+pub fn control_window(log: &Log) -> (u64, Option<u64>) {
+    let k0 = log
+        .rosout
+        .iter()
+        .find(|l| l.function == "RunStarted")
+        .map(|l| {
+            log.controller
+                .iter()
+                .find(|m| m.stamp_ns == l.stamp_ns)
+                .map_or(l.line as u64, |m| m.cycle)
+        })
+        .unwrap_or(0);
+    let total = log
+        .config_toml
+        .as_deref()
+        .and_then(|t| Config::from_toml_str(t, "config.toml attachment").ok())
+        .map(|c| c.cycle_count());
+    (k0, total)
+}
+
+/// Table 1 from the logged encoder-measured error: the same `TrackingAccumulator` the daemon
+/// and `sim` use, fed the same f64 values with the same control-cycle numbering, in cycle order,
+/// so all print the same digits.
 pub fn tracking(log: &Log) -> TrackingTable {
     let joints = log
         .joint_names
         .len()
         .max(log.controller.first().map_or(0, |m| m.error_rad.len()));
     let period_s = log.period_ns.max(1) as f64 * 1e-9;
+    let (k0, total) = control_window(log);
     let mut acc = TrackingAccumulator::new(period_s, joints);
     for m in &log.controller {
-        acc.push(m.cycle, &joint_cycles(m));
+        let Some(kc) = m.cycle.checked_sub(k0) else {
+            continue;
+        };
+        if total.is_some_and(|t| kc >= t) {
+            continue;
+        }
+        acc.push(kc, &joint_cycles(m));
     }
     let mut names = log.joint_names.clone();
     names.extend((names.len()..joints).map(|i| format!("joint{i}")));
@@ -177,6 +213,7 @@ pub fn summarise(log: &Log) -> Summary {
             .iter()
             .map(|l| EventLine {
                 time_s: log.time_s(l.stamp_ns),
+                cycle: l.line as u64,
                 level: l.level,
                 kind: l.function.clone(),
                 text: l.msg.clone(),
@@ -266,8 +303,9 @@ pub fn render(s: &Summary) -> String {
     line(format!("round trip       {}", pct(&s.round_trip_us)));
     for e in &s.events {
         line(format!(
-            "event {:>9.3} s  {:<5} {:<18} {}",
+            "event {:>9.3} s  cycle {:<8} {:<5} {:<18} {}",
             e.time_s,
+            e.cycle,
             level_name(e.level),
             e.kind,
             e.text

@@ -338,7 +338,8 @@ impl Logger {
                 msg: &text,
                 file: "",
                 function: events::kind_name(ev.kind),
-                line: 0,
+                // Events have no source line; the cycle number is what a reader needs.
+                line: ev.cycle as u32,
             },
         );
         let seq = self.summary.events_written as u32;
