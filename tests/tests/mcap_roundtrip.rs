@@ -310,3 +310,36 @@ fn tracking_table_covers_the_control_phase_like_the_daemon() {
     assert_eq!(started.line as u64, k0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn observers_see_every_record_in_order() {
+    use std::sync::{Arc, Mutex};
+    let cfg = Config::default_config();
+    let dir = temp_dir("observe");
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let (s, e) = (seen.clone(), events.clone());
+    let hooks = logger::Hooks {
+        on_cycle: Box::new(move |r| s.lock().unwrap().push(r.cycle)),
+        on_event: Box::new(move |ev| e.lock().unwrap().push(ev.kind)),
+        ..logger::Hooks::default()
+    };
+    let (producer, handle) = logger::start_with(&cfg, &dir, info(&cfg, "obs"), hooks).unwrap();
+    for k in 0..1_234 {
+        assert!(producer.push_cycle_waiting(&synthetic_record(k, cfg.cycle.period_ns, 6)));
+    }
+    let lost = EventRecord {
+        cycle: 5,
+        scheduled_ns: 5_000_000,
+        level: EventLevel::Error,
+        kind: EventKind::JointLost,
+        joint: 0,
+        value: 3.0,
+        value2: 0.0,
+    };
+    assert!(producer.push_event(&lost));
+    handle.finish().unwrap();
+    assert_eq!(*seen.lock().unwrap(), (0..1_234).collect::<Vec<u64>>());
+    assert_eq!(*events.lock().unwrap(), vec![EventKind::JointLost]);
+    std::fs::remove_dir_all(&dir).ok();
+}

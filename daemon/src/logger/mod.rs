@@ -16,6 +16,8 @@
 //! // after the loop:
 //! let summary = handle.finish()?;      // drains, writes footers, fsyncs; Err if any write failed
 //! ```
+//! [`start_with`] adds [`Hooks`]: `on_cycle` / `on_event` run on the logger thread for every
+//! record written (Table 1, a CSV trace), `before_drain` lets tests stall the logger.
 //! Timestamps: `log_time = publish_time = header.stamp = start_wall_ns + record.scheduled_ns`;
 //! the message `sequence` is the cycle number (truncated to u32).
 //!
@@ -45,6 +47,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
+pub use thread::Hooks;
 use thread::{Logger, Settings, Shared};
 
 /// Capacity of the event queue: events are rare; a flood beyond this is counted as drops.
@@ -182,7 +185,7 @@ impl LoggerHandle {
 /// Creates `<dir>/<session>/`, the first file and the queues (sized from
 /// `cfg.log.queue_capacity_cycles`), then starts the logger thread.
 pub fn start(cfg: &Config, dir: &Path, info: RunInfo) -> io::Result<(LogProducer, LoggerHandle)> {
-    start_with_hook(cfg, dir, info, Box::new(|| {}))
+    start_with(cfg, dir, info, Hooks::default())
 }
 
 /// As [`start`], with `before_drain` run by the logger thread before every drain pass: tests use
@@ -192,6 +195,22 @@ pub fn start_with_hook(
     dir: &Path,
     info: RunInfo,
     before_drain: Box<dyn FnMut() + Send>,
+) -> io::Result<(LogProducer, LoggerHandle)> {
+    let hooks = Hooks {
+        before_drain,
+        ..Hooks::default()
+    };
+    start_with(cfg, dir, info, hooks)
+}
+
+/// As [`start`], with caller code on the logger thread: `on_cycle` / `on_event` see every record
+/// as it is written (in order), so a caller can accumulate Table 1 or write a CSV trace from the
+/// same queue without a second consumer. They run on the logger thread: keep them cheap.
+pub fn start_with(
+    cfg: &Config,
+    dir: &Path,
+    info: RunInfo,
+    hooks: Hooks,
 ) -> io::Result<(LogProducer, LoggerHandle)> {
     let session_dir = dir.join(&info.session);
     std::fs::create_dir_all(&session_dir)?;
@@ -220,6 +239,6 @@ pub fn start_with_hook(
     );
     let thread = std::thread::Builder::new()
         .name("rtmaster-logger".into())
-        .spawn(move || logger.run(before_drain))?;
+        .spawn(move || logger.run(hooks))?;
     Ok((LogProducer { queues }, LoggerHandle { thread, shared }))
 }

@@ -26,6 +26,23 @@ const DIAGNOSTICS_PERIOD_NS: u64 = 1_000_000_000;
 /// Deadline-miss messages allowed per second before the rest are summarised.
 const DEADLINE_MISS_LIMIT: u32 = 10;
 
+/// Caller code the logger thread runs (see [`super::Hooks`]).
+pub struct Hooks {
+    pub before_drain: Box<dyn FnMut() + Send>,
+    pub on_cycle: Box<dyn FnMut(&CycleRecord) + Send>,
+    pub on_event: Box<dyn FnMut(&EventRecord) + Send>,
+}
+
+impl Default for Hooks {
+    fn default() -> Hooks {
+        Hooks {
+            before_drain: Box::new(|| {}),
+            on_cycle: Box::new(|_| {}),
+            on_event: Box::new(|_| {}),
+        }
+    }
+}
+
 /// State the caller's handle shares with the thread.
 #[derive(Debug, Default)]
 pub(crate) struct Shared {
@@ -149,15 +166,16 @@ impl Logger {
         self.file = None;
     }
 
-    /// The thread body. `before_drain` runs at the top of every pass (tests stall the logger here).
-    pub fn run(mut self, mut before_drain: Box<dyn FnMut() + Send>) -> Result<LogSummary, String> {
+    /// The thread body. `hooks.before_drain` runs at the top of every pass (tests stall the
+    /// logger here); the observers see every record written.
+    pub fn run(mut self, mut hooks: Hooks) -> Result<LogSummary, String> {
         become_background_on_cpu0();
         let cpu_start_ns = thread_cpu_ns();
         loop {
-            before_drain();
+            (hooks.before_drain)();
             let stopping = self.shared.stop.load(Ordering::Acquire);
             if !self.failed()
-                && let Err(e) = self.pass()
+                && let Err(e) = self.pass(&mut hooks)
             {
                 self.fail(e);
             }
@@ -193,12 +211,14 @@ impl Logger {
     }
 
     /// One drain of both queues, then a flush if one is due.
-    fn pass(&mut self) -> Result<(), String> {
+    fn pass(&mut self, hooks: &mut Hooks) -> Result<(), String> {
         self.summary.queue_high_water = self.summary.queue_high_water.max(self.queues.cycles.len());
         while let Some(rec) = self.queues.cycles.pop() {
+            (hooks.on_cycle)(&rec);
             self.write_cycle(&rec)?;
         }
         while let Some(ev) = self.queues.events.pop() {
+            (hooks.on_event)(&ev);
             self.write_event(&ev)?;
         }
         if self.last_flush.elapsed() >= self.settings.flush_interval {
