@@ -194,21 +194,35 @@ fn deadline_miss_floods_are_summarised_in_rosout() {
         ..miss(1600)
     };
     assert!(producer.push_event(&lost));
+    // A flood at the very end is summarised when the file closes.
+    for k in 3_000..3_050 {
+        assert!(producer.push_event(&miss(k)));
+    }
     handle.finish().unwrap();
     let log = inspect::load(&dir.join("flood"), Window::default()).unwrap();
     let kinds: Vec<&str> = log.rosout.iter().map(|l| l.function.as_str()).collect();
-    assert_eq!(kinds.iter().filter(|k| **k == "DeadlineMissed").count(), 11);
+    assert_eq!(kinds.iter().filter(|k| **k == "DeadlineMissed").count(), 21);
     let suppressed: Vec<_> = log
         .rosout
         .iter()
         .filter(|l| l.function == "Suppressed")
         .collect();
-    assert_eq!(suppressed.len(), 1);
+    assert_eq!(suppressed.len(), 2);
     assert!(
         suppressed[0].msg.starts_with("90 "),
         "{}",
         suppressed[0].msg
     );
+    assert_eq!(
+        suppressed[0].line, 99,
+        "stamped at the last suppressed miss"
+    );
+    assert!(
+        suppressed[1].msg.starts_with("40 "),
+        "{}",
+        suppressed[1].msg
+    );
+    assert_eq!(suppressed[1].line, 3_049);
     let lost = log
         .rosout
         .iter()

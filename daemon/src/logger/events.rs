@@ -81,7 +81,7 @@ pub fn kind_name(kind: EventKind) -> &'static str {
 }
 
 /// At most `limit` deadline-miss messages per window of record time; the rest are counted and
-/// reported as one `Suppressed` line when the window closes.
+/// reported as one `Suppressed` line (stamped at the last suppressed one) when the window closes.
 #[derive(Debug)]
 pub struct RateLimit {
     pub limit: u32,
@@ -89,6 +89,7 @@ pub struct RateLimit {
     window_start_ns: u64,
     in_window: u32,
     suppressed: u64,
+    last_suppressed: Option<EventRecord>,
 }
 
 pub enum Verdict {
@@ -104,22 +105,32 @@ impl RateLimit {
             window_start_ns: 0,
             in_window: 0,
             suppressed: 0,
+            last_suppressed: None,
         }
     }
 
-    /// Closes the window if `now_ns` is past it; returns the count to report as suppressed.
-    pub fn roll(&mut self, now_ns: u64) -> Option<u64> {
+    /// Closes the window if `now_ns` (record time) is past it; returns the summary to write.
+    pub fn roll(&mut self, now_ns: u64) -> Option<EventRecord> {
         if now_ns < self.window_start_ns + self.window_ns {
             return None;
         }
         self.window_start_ns = now_ns;
         self.in_window = 0;
-        self.take_suppressed()
+        self.take_summary()
     }
 
-    pub fn take_suppressed(&mut self) -> Option<u64> {
-        let n = std::mem::take(&mut self.suppressed);
-        (n > 0).then_some(n)
+    /// The `Suppressed` summary of what was held back so far, if anything was.
+    pub fn take_summary(&mut self) -> Option<EventRecord> {
+        let count = std::mem::take(&mut self.suppressed);
+        let at = self.last_suppressed.take()?;
+        Some(EventRecord {
+            level: EventLevel::Warn,
+            kind: EventKind::Suppressed,
+            joint: NO_JOINT,
+            value: count as f64,
+            value2: 0.0,
+            ..at
+        })
     }
 
     pub fn judge(&mut self, ev: &EventRecord) -> Verdict {
@@ -131,19 +142,8 @@ impl RateLimit {
             Verdict::Emit
         } else {
             self.suppressed += 1;
+            self.last_suppressed = Some(*ev);
             Verdict::Suppress
         }
-    }
-}
-
-/// The summary event written when the window closes.
-pub fn suppressed_event(at: &EventRecord, count: u64) -> EventRecord {
-    EventRecord {
-        level: EventLevel::Warn,
-        kind: EventKind::Suppressed,
-        joint: NO_JOINT,
-        value: count as f64,
-        value2: 0.0,
-        ..*at
     }
 }

@@ -291,8 +291,8 @@ impl Logger {
     }
 
     fn close_file(&mut self) -> Result<(), String> {
-        if let Some(n) = self.rate_limit.take_suppressed() {
-            self.write_suppressed(n)?;
+        if let Some(summary) = self.rate_limit.take_summary() {
+            self.write_log(&summary)?;
         }
         let Some(file) = self.file.take() else {
             return Ok(());
@@ -317,33 +317,13 @@ impl Logger {
     }
 
     fn write_event(&mut self, ev: &EventRecord) -> Result<(), String> {
-        if let Some(n) = self.rate_limit.roll(ev.scheduled_ns) {
-            self.write_suppressed_at(ev, n)?;
+        if let Some(summary) = self.rate_limit.roll(ev.scheduled_ns) {
+            self.write_log(&summary)?;
         }
         if let Verdict::Suppress = self.rate_limit.judge(ev) {
             return Ok(());
         }
         self.write_log(ev)
-    }
-
-    fn write_suppressed(&mut self, count: u64) -> Result<(), String> {
-        let at = EventRecord {
-            cycle: 0,
-            scheduled_ns: self
-                .next_diagnostics_ns
-                .saturating_sub(DIAGNOSTICS_PERIOD_NS),
-            level: rtmaster_shared::record::EventLevel::Warn,
-            kind: rtmaster_shared::record::EventKind::Suppressed,
-            joint: rtmaster_shared::record::NO_JOINT,
-            value: 0.0,
-            value2: 0.0,
-        };
-        self.write_suppressed_at(&at, count)
-    }
-
-    fn write_suppressed_at(&mut self, at: &EventRecord, count: u64) -> Result<(), String> {
-        let ev = events::suppressed_event(at, count);
-        self.write_log(&ev)
     }
 
     fn write_log(&mut self, ev: &EventRecord) -> Result<(), String> {
@@ -371,17 +351,8 @@ impl Logger {
     }
 
     fn write_diagnostics(&mut self, rec: &CycleRecord) -> Result<(), String> {
-        if let Some(n) = self.rate_limit.roll(rec.scheduled_ns) {
-            let at = EventRecord {
-                cycle: rec.cycle,
-                scheduled_ns: rec.scheduled_ns,
-                level: rtmaster_shared::record::EventLevel::Warn,
-                kind: rtmaster_shared::record::EventKind::Suppressed,
-                joint: rtmaster_shared::record::NO_JOINT,
-                value: 0.0,
-                value2: 0.0,
-            };
-            self.write_suppressed_at(&at, n)?;
+        if let Some(summary) = self.rate_limit.roll(rec.scheduled_ns) {
+            self.write_log(&summary)?;
         }
         let drops = self.queues.cycle_drops.load(Ordering::Relaxed);
         let event_drops = self.queues.event_drops.load(Ordering::Relaxed);
