@@ -111,6 +111,12 @@ fn every_cycle_comes_back_equal_and_in_order() {
 
     // The summary finds neither gaps nor drops, and the table is the shared computation's.
     let s = inspect::summarise(&log);
+    // The streaming two-pass summary `rtmaster inspect` prints is the same.
+    let streamed = inspect::summarise_path(&dir.join("rt"), Window::default()).unwrap();
+    assert_eq!(
+        serde_json::to_value(&streamed).unwrap(),
+        serde_json::to_value(&s).unwrap()
+    );
     assert_eq!(
         (s.cycles_logged, s.cycles_missing, s.log_drops_total),
         (n, 0, 0)
@@ -302,7 +308,10 @@ fn tracking_table_covers_the_control_phase_like_the_daemon() {
     }
     handle.finish().unwrap();
     let log = inspect::load(&dir.join("win"), Window::default()).unwrap();
-    assert_eq!(inspect::summary::control_window(&log), (k0, Some(1_000)));
+    assert_eq!(
+        inspect::summary::control_window(&log, &log.rosout),
+        (k0, Some(1_000))
+    );
     let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), 6);
     for r in &records[k0 as usize..(k0 + 1_000) as usize] {
         acc.push(r.cycle - k0, r.joints());

@@ -2,10 +2,11 @@
 //! (i = joint index in bus order, the order of `/joint_states` names). Floats are printed in
 //! Rust's shortest round-trip form, so a reader parses back the exact logged f64.
 
-use super::load::Log;
+use super::load::{Msg, Window, scan};
 use rtmaster_shared::cdr::schema::topic;
 use std::fmt::Display;
 use std::io::Write;
+use std::path::Path;
 
 fn quote(s: &str) -> String {
     if s.contains([',', '"', '\n', '\r']) {
@@ -15,56 +16,28 @@ fn quote(s: &str) -> String {
     }
 }
 
-struct Table {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
-
-impl Table {
-    fn new() -> Table {
-        Table {
-            header: Vec::new(),
-            rows: Vec::new(),
-        }
-    }
-}
-
-/// Adds `name[i]` columns on the first row only; every row appends its values.
+/// Adds `name[i]` columns while the header is being built (first message); every row appends
+/// its values.
 struct Row<'a> {
-    first: bool,
-    header: &'a mut Vec<String>,
+    header: Option<&'a mut Vec<String>>,
     cells: Vec<String>,
 }
 
 impl Row<'_> {
     fn cell(&mut self, name: &str, v: impl Display) {
-        if self.first {
-            self.header.push(name.to_string());
+        if let Some(h) = self.header.as_mut() {
+            h.push(name.to_string());
         }
         self.cells.push(quote(&v.to_string()));
     }
     fn array<T: Display>(&mut self, name: &str, v: &[T]) {
         for (i, x) in v.iter().enumerate() {
-            if self.first {
-                self.header.push(format!("{name}[{i}]"));
+            if let Some(h) = self.header.as_mut() {
+                h.push(format!("{name}[{i}]"));
             }
             self.cells.push(quote(&x.to_string()));
         }
     }
-}
-
-fn build<M>(messages: &[M], mut fill: impl FnMut(&mut Row<'_>, &M)) -> Table {
-    let mut t = Table::new();
-    for (i, m) in messages.iter().enumerate() {
-        let mut row = Row {
-            first: i == 0,
-            header: &mut t.header,
-            cells: Vec::new(),
-        };
-        fill(&mut row, m);
-        t.rows.push(row.cells);
-    }
-    t
 }
 
 pub fn topics() -> [&'static str; 5] {
@@ -77,16 +50,16 @@ pub fn topics() -> [&'static str; 5] {
     ]
 }
 
-fn table(log: &Log, t: &str) -> Result<Table, String> {
-    Ok(match t {
-        topic::JOINT_STATES => build(&log.joint_states, |r, m| {
+fn fill(r: &mut Row<'_>, msg: &Msg) {
+    match msg {
+        Msg::JointState(m) => {
             r.cell("stamp_ns", m.stamp_ns);
             r.array("name", &m.name);
             r.array("position", &m.position);
             r.array("velocity", &m.velocity);
             r.array("effort", &m.effort);
-        }),
-        topic::CONTROLLER_STATE => build(&log.controller, |r, m| {
+        }
+        Msg::ControllerState(m) => {
             r.cell("stamp_ns", m.stamp_ns);
             r.cell("cycle", m.cycle);
             r.cell("time_s", m.time_s);
@@ -100,8 +73,8 @@ fn table(log: &Log, t: &str) -> Result<Table, String> {
             r.array("al_state", &m.al_state);
             r.array("reply_ok", &m.reply_ok);
             r.array("consecutive_misses", &m.consecutive_misses);
-        }),
-        topic::CYCLE_TIMING => build(&log.timing, |r, m| {
+        }
+        Msg::CycleTiming(m) => {
             r.cell("stamp_ns", m.stamp_ns);
             r.cell("cycle", m.cycle);
             r.cell("time_s", m.time_s);
@@ -113,8 +86,8 @@ fn table(log: &Log, t: &str) -> Result<Table, String> {
             r.cell("wkc_verdict", m.wkc_verdict);
             r.cell("missed_deadlines_total", m.missed_deadlines_total);
             r.cell("log_drops_total", m.log_drops_total);
-        }),
-        topic::ROSOUT => build(&log.rosout, |r, m| {
+        }
+        Msg::Rosout(m) => {
             r.cell("stamp_ns", m.stamp_ns);
             r.cell("level", m.level);
             r.cell("name", &m.name);
@@ -122,8 +95,8 @@ fn table(log: &Log, t: &str) -> Result<Table, String> {
             r.cell("file", &m.file);
             r.cell("function", &m.function);
             r.cell("line", m.line);
-        }),
-        topic::DIAGNOSTICS => build(&log.diagnostics, |r, m| {
+        }
+        Msg::Diagnostics(m) => {
             r.cell("stamp_ns", m.stamp_ns);
             for (i, s) in m.status.iter().enumerate() {
                 r.cell(&format!("status[{i}].level"), s.level);
@@ -133,24 +106,47 @@ fn table(log: &Log, t: &str) -> Result<Table, String> {
                     r.cell(&format!("status[{i}].{k}"), v);
                 }
             }
-        }),
-        other => {
-            return Err(format!(
-                "unknown topic {other}; one of {}",
-                topics().join(", ")
-            ));
         }
-    })
+    }
 }
 
-pub fn write(log: &Log, t: &str, out: &std::path::Path) -> Result<usize, String> {
-    let table = table(log, t)?;
+/// Streams the topic's messages of the log at `path` into `out`; returns the row count.
+pub fn write(path: &Path, window: Window, t: &str, out: &Path) -> Result<usize, String> {
+    if !topics().contains(&t) {
+        return Err(format!("unknown topic {t}; one of {}", topics().join(", ")));
+    }
     let e = |e: std::io::Error| format!("{}: {e}", out.display());
     let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(e)?);
-    writeln!(w, "{}", table.header.join(",")).map_err(e)?;
-    for row in &table.rows {
-        writeln!(w, "{}", row.join(",")).map_err(e)?;
+    let mut rows = 0usize;
+    let mut io_error = None;
+    scan(path, window, Some(&[t]), |_, msg| {
+        if io_error.is_some() {
+            return;
+        }
+        let mut header = Vec::new();
+        let mut row = Row {
+            header: (rows == 0).then_some(&mut header),
+            cells: Vec::new(),
+        };
+        fill(&mut row, &msg);
+        let cells = row.cells;
+        let mut line = || -> std::io::Result<()> {
+            if rows == 0 {
+                writeln!(w, "{}", header.join(","))?;
+            }
+            writeln!(w, "{}", cells.join(","))
+        };
+        match line() {
+            Ok(()) => rows += 1,
+            Err(x) => io_error = Some(x),
+        }
+    })?;
+    if let Some(x) = io_error {
+        return Err(e(x));
+    }
+    if rows == 0 {
+        writeln!(w).map_err(e)?;
     }
     w.flush().map_err(e)?;
-    Ok(table.rows.len())
+    Ok(rows)
 }

@@ -1,4 +1,5 @@
-//! A whole log (one file or a session) decoded into typed messages.
+//! A log (one file or a session) decoded into typed messages: streamed one message at a time
+//! ([`scan`], constant memory, for summaries and CSV of hour-long logs) or collected ([`load`]).
 
 use super::read::{self, FileReport, Item};
 use rtmaster_shared::cdr::decode::{
@@ -21,8 +22,9 @@ impl Window {
     }
 }
 
-#[derive(Debug, Default)]
-pub struct Log {
+/// Everything about a log except its per-message data.
+#[derive(Debug, Default, Clone)]
+pub struct LogInfo {
     pub files: Vec<FileReport>,
     /// The `rtmaster` metadata record of the first file.
     pub metadata: BTreeMap<String, String>,
@@ -32,17 +34,12 @@ pub struct Log {
     pub period_ns: u64,
     pub start_wall_ns: u64,
     pub joint_names: Vec<String>,
-    pub joint_states: Vec<JointStateMsg>,
-    pub controller: Vec<ControllerStateMsg>,
-    pub timing: Vec<CycleTimingMsg>,
-    pub rosout: Vec<LogMsg>,
-    pub diagnostics: Vec<DiagnosticArrayMsg>,
     /// Messages per topic as stored (before the time window).
     pub topic_counts: BTreeMap<String, u64>,
     pub decode_errors: Vec<String>,
 }
 
-impl Log {
+impl LogInfo {
     pub fn complete(&self) -> bool {
         self.files.iter().all(|f| f.complete)
     }
@@ -51,86 +48,128 @@ impl Log {
     pub fn time_s(&self, stamp_ns: u64) -> f64 {
         stamp_ns.saturating_sub(self.start_wall_ns) as f64 * 1e-9
     }
+
+    fn apply_metadata(&mut self) {
+        let m = &self.metadata;
+        self.period_ns = m.get("period_ns").and_then(|v| v.parse().ok()).unwrap_or(0);
+        self.start_wall_ns = m
+            .get("start_wall_ns")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        self.joint_names = m
+            .get("joints")
+            .map(|j| {
+                j.split(',')
+                    .filter(|s| !s.is_empty())
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default();
+    }
 }
 
-pub fn load(path: &Path, window: Window) -> Result<Log, String> {
-    let mut log = Log::default();
+/// One decoded message.
+#[derive(Debug, Clone)]
+pub enum Msg {
+    JointState(JointStateMsg),
+    /// Boxed: five times the size of the others.
+    ControllerState(Box<ControllerStateMsg>),
+    CycleTiming(CycleTimingMsg),
+    Rosout(LogMsg),
+    Diagnostics(DiagnosticArrayMsg),
+}
+
+fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
+    let e = |e: rtmaster_shared::cdr::CdrError| format!("{t}: {e}");
+    Ok(Some(match t {
+        topic::JOINT_STATES => Msg::JointState(decode::joint_state(data).map_err(e)?),
+        topic::CONTROLLER_STATE => {
+            Msg::ControllerState(Box::new(decode::controller_state(data).map_err(e)?))
+        }
+        topic::CYCLE_TIMING => Msg::CycleTiming(decode::cycle_timing(data).map_err(e)?),
+        topic::ROSOUT => Msg::Rosout(decode::log(data).map_err(e)?),
+        topic::DIAGNOSTICS => Msg::Diagnostics(decode::diagnostic_array(data).map_err(e)?),
+        _ => return Ok(None),
+    }))
+}
+
+/// Reads every file of the log in order and hands each message of `topics` (all if `None`)
+/// inside `window` to `on_msg`, decoded, with the log's metadata known so far.
+pub fn scan(
+    path: &Path,
+    window: Window,
+    topics: Option<&[&str]>,
+    mut on_msg: impl FnMut(&LogInfo, Msg),
+) -> Result<LogInfo, String> {
+    let mut info = LogInfo::default();
     for file in read::log_files(path)? {
-        let mut topics: HashMap<u16, String> = HashMap::new();
-        let mut first_meta = log.metadata.is_empty();
+        let mut channels: HashMap<u16, String> = HashMap::new();
         let report = read::read_file(&file, |item| match item {
             Item::Channel { id, topic, .. } => {
-                topics.insert(id, topic);
+                channels.insert(id, topic);
             }
-            Item::Metadata { name, metadata } if name == "rtmaster" && first_meta => {
-                log.metadata = metadata;
-                first_meta = false;
+            Item::Metadata { name, metadata } if name == "rtmaster" && info.metadata.is_empty() => {
+                info.metadata = metadata;
+                info.apply_metadata();
             }
             Item::Metadata { name, metadata } if name == "rtmaster_end" => {
-                log.end_metadata = Some(metadata);
+                info.end_metadata = Some(metadata);
             }
             Item::Attachment { name, data, .. } if name == "config.toml" => {
-                log.config_toml
+                info.config_toml
                     .get_or_insert_with(|| String::from_utf8_lossy(&data).into_owned());
             }
             Item::Message { header, data } => {
-                if log.period_ns == 0 {
-                    apply_metadata(&mut log);
-                }
-                let Some(t) = topics.get(&header.channel_id) else {
-                    log.decode_errors
+                let Some(t) = channels.get(&header.channel_id) else {
+                    info.decode_errors
                         .push(format!("message on unknown channel {}", header.channel_id));
                     return;
                 };
-                *log.topic_counts.entry(t.clone()).or_default() += 1;
-                if !window.contains(log.time_s(header.log_time)) {
+                *info.topic_counts.entry(t.clone()).or_default() += 1;
+                if topics.is_some_and(|ts| !ts.contains(&t.as_str()))
+                    || !window.contains(info.time_s(header.log_time))
+                {
                     return;
                 }
-                if let Err(e) = decode_into(&mut log, t, &data) {
-                    log.decode_errors.push(format!("{t}: {e}"));
+                match decode_msg(t, &data) {
+                    Ok(Some(m)) => on_msg(&info, m),
+                    Ok(None) => {}
+                    Err(e) => info.decode_errors.push(e),
                 }
             }
             _ => {}
         })?;
-        log.files.push(report);
+        info.files.push(report);
     }
-    if log.period_ns == 0 {
-        apply_metadata(&mut log);
+    Ok(info)
+}
+
+/// A whole log in memory (plots, tests). Prefer [`scan`] for long logs.
+#[derive(Debug, Default)]
+pub struct Log {
+    pub info: LogInfo,
+    pub joint_states: Vec<JointStateMsg>,
+    pub controller: Vec<ControllerStateMsg>,
+    pub timing: Vec<CycleTimingMsg>,
+    pub rosout: Vec<LogMsg>,
+    pub diagnostics: Vec<DiagnosticArrayMsg>,
+}
+
+impl std::ops::Deref for Log {
+    type Target = LogInfo;
+    fn deref(&self) -> &LogInfo {
+        &self.info
     }
+}
+
+pub fn load(path: &Path, window: Window) -> Result<Log, String> {
+    let mut log = Log::default();
+    log.info = scan(path, window, None, |_, m| match m {
+        Msg::JointState(m) => log.joint_states.push(m),
+        Msg::ControllerState(m) => log.controller.push(*m),
+        Msg::CycleTiming(m) => log.timing.push(m),
+        Msg::Rosout(m) => log.rosout.push(m),
+        Msg::Diagnostics(m) => log.diagnostics.push(m),
+    })?;
     Ok(log)
-}
-
-fn apply_metadata(log: &mut Log) {
-    let m = &log.metadata;
-    log.period_ns = m.get("period_ns").and_then(|v| v.parse().ok()).unwrap_or(0);
-    log.start_wall_ns = m
-        .get("start_wall_ns")
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
-    log.joint_names = m
-        .get("joints")
-        .map(|j| {
-            j.split(',')
-                .filter(|s| !s.is_empty())
-                .map(str::to_string)
-                .collect()
-        })
-        .unwrap_or_default();
-}
-
-fn decode_into(log: &mut Log, t: &str, data: &[u8]) -> Result<(), String> {
-    let e = |e: rtmaster_shared::cdr::CdrError| e.to_string();
-    match t {
-        topic::JOINT_STATES => log.joint_states.push(decode::joint_state(data).map_err(e)?),
-        topic::CONTROLLER_STATE => log
-            .controller
-            .push(decode::controller_state(data).map_err(e)?),
-        topic::CYCLE_TIMING => log.timing.push(decode::cycle_timing(data).map_err(e)?),
-        topic::ROSOUT => log.rosout.push(decode::log(data).map_err(e)?),
-        topic::DIAGNOSTICS => log
-            .diagnostics
-            .push(decode::diagnostic_array(data).map_err(e)?),
-        _ => {}
-    }
-    Ok(())
 }

@@ -19,9 +19,9 @@ pub mod read;
 pub mod recover;
 pub mod summary;
 
-pub use load::{Log, Window, load};
+pub use load::{Log, LogInfo, Msg, Window, load, scan};
 pub use recover::{RecoverArgs, recover};
-pub use summary::{Summary, summarise};
+pub use summary::{Summary, summarise, summarise_path};
 
 use std::path::PathBuf;
 
@@ -54,24 +54,24 @@ pub fn main(args: Args) -> Result<(), String> {
         from_s: args.from,
         to_s: args.to,
     };
-    let log = load(&args.path, window)?;
     if let (Some(out), Some(t)) = (&args.csv, &args.topic) {
-        let rows = csv::write(&log, t, out)?;
+        let rows = csv::write(&args.path, window, t, out)?;
         eprintln!("{}: {rows} rows of {t}", out.display());
     }
     if let Some(dir) = &args.plot {
+        let log = load(&args.path, window)?;
         for p in plot::plot(&log, dir)? {
             eprintln!("wrote {}", p.display());
         }
     }
-    let summary = summarise(&log);
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
-        );
-    } else if args.csv.is_none() && args.plot.is_none() {
-        print!("{}", summary::render(&summary));
+    if args.json || (args.csv.is_none() && args.plot.is_none()) {
+        let summary = summary::summarise_path(&args.path, window)?;
+        if args.json {
+            let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+            println!("{text}");
+        } else {
+            print!("{}", summary::render(&summary));
+        }
     }
     Ok(())
 }

@@ -1,12 +1,15 @@
 //! The numbers `rtmaster inspect` prints (and `--json` emits with these keys).
 
-use super::load::Log;
+use super::load::{Log, LogInfo, Msg, Window, scan};
 use rtmaster_shared::cdr::decode::ControllerStateMsg;
+use rtmaster_shared::cdr::decode::{CycleTimingMsg, LogMsg};
+use rtmaster_shared::cdr::schema::topic;
 use rtmaster_shared::config::Config;
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
 use rtmaster_shared::record::JointCycle;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::path::Path;
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Percentiles {
@@ -97,21 +100,15 @@ pub fn joint_cycles(msg: &ControllerStateMsg) -> Vec<JointCycle> {
 /// The control phase in cycle numbers: (first control cycle, number of control cycles).
 ///
 /// The daemon logs bus start-up cycles before the trajectory starts; its `RunStarted` event
-/// marks cycle k0 and its Table 1 covers control cycles kc = k − k0 < `cycle_count()` of the
-/// configuration in force. A log without `RunStarted` (e.g. `sim`) starts control at cycle 0.
-pub fn control_window(log: &Log) -> (u64, Option<u64>) {
-    let k0 = log
-        .rosout
+/// (whose cycle is the Log message's `line`) marks cycle k0, and its Table 1 covers control
+/// cycles kc = k − k0 < `cycle_count()` of the configuration in force. A log without
+/// `RunStarted` (e.g. `sim`) starts control at cycle 0.
+pub fn control_window(info: &LogInfo, rosout: &[LogMsg]) -> (u64, Option<u64>) {
+    let k0 = rosout
         .iter()
         .find(|l| l.function == "RunStarted")
-        .map(|l| {
-            log.controller
-                .iter()
-                .find(|m| m.stamp_ns == l.stamp_ns)
-                .map_or(l.line as u64, |m| m.cycle)
-        })
-        .unwrap_or(0);
-    let total = log
+        .map_or(0, |l| l.line as u64);
+    let total = info
         .config_toml
         .as_deref()
         .and_then(|t| Config::from_toml_str(t, "config.toml attachment").ok())
@@ -119,109 +116,182 @@ pub fn control_window(log: &Log) -> (u64, Option<u64>) {
     (k0, total)
 }
 
-/// Table 1 from the logged encoder-measured error: the same `TrackingAccumulator` the daemon
-/// and `sim` use, fed the same f64 values with the same control-cycle numbering, in cycle order,
-/// so all print the same digits.
-pub fn tracking(log: &Log) -> TrackingTable {
-    let joints = log
-        .joint_names
-        .len()
-        .max(log.controller.first().map_or(0, |m| m.error_rad.len()));
-    let period_s = log.period_ns.max(1) as f64 * 1e-9;
-    let (k0, total) = control_window(log);
-    let mut acc = TrackingAccumulator::new(period_s, joints);
-    for m in &log.controller {
-        let Some(kc) = m.cycle.checked_sub(k0) else {
-            continue;
+/// Accumulates the summary one message at a time, so hour-long logs need no more memory than
+/// a few f64 per cycle (the percentiles need every value).
+pub struct Builder {
+    k0: u64,
+    total: Option<u64>,
+    period_s: f64,
+    names: Vec<String>,
+    acc: Option<TrackingAccumulator>,
+    acc_joints: usize,
+    cycles: Vec<u64>,
+    stamps: Option<(u64, u64)>,
+    wkc: [u64; 3],
+    drops_max: u64,
+    deadlines_max: u64,
+    wake_us: Vec<f64>,
+    compute_us: Vec<f64>,
+    round_trip_us: Vec<f64>,
+    events: Vec<EventLine>,
+}
+
+impl Builder {
+    /// `rosout`: the log's events, needed first to number the control cycles.
+    pub fn new(info: &LogInfo, rosout: &[LogMsg]) -> Builder {
+        let (k0, total) = control_window(info, rosout);
+        Builder {
+            k0,
+            total,
+            period_s: info.period_ns.max(1) as f64 * 1e-9,
+            names: info.joint_names.clone(),
+            acc: None,
+            acc_joints: 0,
+            cycles: Vec::new(),
+            stamps: None,
+            wkc: [0; 3],
+            drops_max: 0,
+            deadlines_max: 0,
+            wake_us: Vec::new(),
+            compute_us: Vec::new(),
+            round_trip_us: Vec::new(),
+            events: rosout
+                .iter()
+                .map(|l| EventLine {
+                    time_s: info.time_s(l.stamp_ns),
+                    cycle: l.line as u64,
+                    level: l.level,
+                    kind: l.function.clone(),
+                    text: l.msg.clone(),
+                })
+                .collect(),
+        }
+    }
+
+    /// Table 1 from the logged encoder-measured error: the same `TrackingAccumulator` the
+    /// daemon and `sim` use, fed the same f64 values with the same control-cycle numbering, in
+    /// cycle order, so all print the same digits.
+    pub fn controller(&mut self, m: &ControllerStateMsg) {
+        self.cycles.push(m.cycle);
+        let (lo, hi) = self.stamps.unwrap_or((m.stamp_ns, m.stamp_ns));
+        self.stamps = Some((lo.min(m.stamp_ns), hi.max(m.stamp_ns)));
+        if self.acc.is_none() {
+            self.acc_joints = self.names.len().max(m.error_rad.len());
+        }
+        let (joints, period_s) = (self.acc_joints, self.period_s);
+        let acc = self
+            .acc
+            .get_or_insert_with(|| TrackingAccumulator::new(period_s, joints));
+        let Some(kc) = m.cycle.checked_sub(self.k0) else {
+            return;
         };
-        if total.is_some_and(|t| kc >= t) {
-            continue;
+        if self.total.is_some_and(|t| kc >= t) {
+            return;
         }
         acc.push(kc, &joint_cycles(m));
     }
-    let mut names = log.joint_names.clone();
-    names.extend((names.len()..joints).map(|i| format!("joint{i}")));
-    acc.finish(&names)
+
+    pub fn timing(&mut self, t: &CycleTimingMsg) {
+        if let Some(n) = self.wkc.get_mut(t.wkc_verdict as usize) {
+            *n += 1;
+        }
+        self.drops_max = self.drops_max.max(t.log_drops_total as u64);
+        self.deadlines_max = self.deadlines_max.max(t.missed_deadlines_total as u64);
+        self.wake_us.push(t.wake_latency_us);
+        self.compute_us.push(t.compute_us);
+        self.round_trip_us.push(t.round_trip_us);
+    }
+
+    pub fn finish(mut self, info: &LogInfo) -> Summary {
+        self.cycles.sort_unstable();
+        self.cycles.dedup();
+        let mut gaps = Vec::new();
+        let mut missing = 0;
+        for w in self.cycles.windows(2) {
+            if w[1] > w[0] + 1 {
+                missing += w[1] - w[0] - 1;
+                if gaps.len() < 20 {
+                    gaps.push([w[0] + 1, w[1] - 1]);
+                }
+            }
+        }
+        let end_drops = info
+            .end_metadata
+            .as_ref()
+            .and_then(|m| m.get("log_drops_total")?.parse().ok())
+            .unwrap_or(0);
+        let duration_s = self.stamps.map_or(0.0, |(a, b)| {
+            (b - a) as f64 * 1e-9 + info.period_ns as f64 * 1e-9
+        });
+        let joints = self.acc_joints.max(self.names.len());
+        let acc = self
+            .acc
+            .unwrap_or_else(|| TrackingAccumulator::new(self.period_s, joints));
+        let mut names = self.names.clone();
+        names.extend((names.len()..joints).map(|i| format!("joint{i}")));
+        Summary {
+            files: info
+                .files
+                .iter()
+                .map(|f| FileSummary {
+                    path: f.path.display().to_string(),
+                    complete: f.complete,
+                    messages: f.messages,
+                    error: f.error.clone(),
+                })
+                .collect(),
+            complete: info.complete(),
+            metadata: info.metadata.clone(),
+            duration_s,
+            cycles_logged: self.cycles.len() as u64,
+            first_cycle: self.cycles.first().copied(),
+            last_cycle: self.cycles.last().copied(),
+            cycles_missing: missing,
+            gaps,
+            messages_per_topic: info.topic_counts.clone(),
+            log_drops_total: self.drops_max.max(end_drops),
+            wkc_complete: self.wkc[2],
+            wkc_incomplete: self.wkc[1],
+            wkc_zero: self.wkc[0],
+            missed_deadlines_total: self.deadlines_max,
+            wake_latency_us: percentiles(self.wake_us.into_iter()),
+            compute_us: percentiles(self.compute_us.into_iter()),
+            round_trip_us: percentiles(self.round_trip_us.into_iter()),
+            events: self.events,
+            decode_errors: info.decode_errors.clone(),
+            tracking: acc.finish(&names),
+        }
+    }
 }
 
 pub fn summarise(log: &Log) -> Summary {
-    let mut cycles: Vec<u64> = log.controller.iter().map(|m| m.cycle).collect();
-    cycles.sort_unstable();
-    cycles.dedup();
-    let mut gaps = Vec::new();
-    let mut missing = 0;
-    for w in cycles.windows(2) {
-        if w[1] > w[0] + 1 {
-            missing += w[1] - w[0] - 1;
-            if gaps.len() < 20 {
-                gaps.push([w[0] + 1, w[1] - 1]);
-            }
+    let mut b = Builder::new(log, &log.rosout);
+    for m in &log.controller {
+        b.controller(m);
+    }
+    for t in &log.timing {
+        b.timing(t);
+    }
+    b.finish(log)
+}
+
+/// The summary of a log on disk in two streaming passes (events first: they number the
+/// control cycles), without holding its messages in memory.
+pub fn summarise_path(path: &Path, window: Window) -> Result<Summary, String> {
+    let mut rosout = Vec::new();
+    let info = scan(path, window, Some(&[topic::ROSOUT]), |_, m| {
+        if let Msg::Rosout(l) = m {
+            rosout.push(l);
         }
-    }
-    let count = |v: u8| log.timing.iter().filter(|t| t.wkc_verdict == v).count() as u64;
-    let end_drops = log
-        .end_metadata
-        .as_ref()
-        .and_then(|m| m.get("log_drops_total")?.parse().ok())
-        .unwrap_or(0);
-    let stamps = log.controller.iter().map(|m| m.stamp_ns);
-    let duration_s = match (stamps.clone().min(), stamps.max()) {
-        (Some(a), Some(b)) => (b - a) as f64 * 1e-9 + log.period_ns as f64 * 1e-9,
-        _ => 0.0,
-    };
-    Summary {
-        files: log
-            .files
-            .iter()
-            .map(|f| FileSummary {
-                path: f.path.display().to_string(),
-                complete: f.complete,
-                messages: f.messages,
-                error: f.error.clone(),
-            })
-            .collect(),
-        complete: log.complete(),
-        metadata: log.metadata.clone(),
-        duration_s,
-        cycles_logged: cycles.len() as u64,
-        first_cycle: cycles.first().copied(),
-        last_cycle: cycles.last().copied(),
-        cycles_missing: missing,
-        gaps,
-        messages_per_topic: log.topic_counts.clone(),
-        log_drops_total: log
-            .timing
-            .iter()
-            .map(|t| t.log_drops_total as u64)
-            .max()
-            .unwrap_or(0)
-            .max(end_drops),
-        wkc_complete: count(2),
-        wkc_incomplete: count(1),
-        wkc_zero: count(0),
-        missed_deadlines_total: log
-            .timing
-            .iter()
-            .map(|t| t.missed_deadlines_total as u64)
-            .max()
-            .unwrap_or(0),
-        wake_latency_us: percentiles(log.timing.iter().map(|t| t.wake_latency_us)),
-        compute_us: percentiles(log.timing.iter().map(|t| t.compute_us)),
-        round_trip_us: percentiles(log.timing.iter().map(|t| t.round_trip_us)),
-        events: log
-            .rosout
-            .iter()
-            .map(|l| EventLine {
-                time_s: log.time_s(l.stamp_ns),
-                cycle: l.line as u64,
-                level: l.level,
-                kind: l.function.clone(),
-                text: l.msg.clone(),
-            })
-            .collect(),
-        decode_errors: log.decode_errors.clone(),
-        tracking: tracking(log),
-    }
+    })?;
+    let mut b = Builder::new(&info, &rosout);
+    let topics = [topic::CONTROLLER_STATE, topic::CYCLE_TIMING];
+    let info = scan(path, window, Some(&topics), |_, m| match m {
+        Msg::ControllerState(m) => b.controller(&m),
+        Msg::CycleTiming(t) => b.timing(&t),
+        _ => {}
+    })?;
+    Ok(b.finish(&info))
 }
 
 fn level_name(level: u8) -> &'static str {
