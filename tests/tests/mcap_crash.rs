@@ -135,5 +135,40 @@ fn killed_logger_leaves_a_readable_file_that_recover_finishes() {
         summary.stats.unwrap().message_count,
         r["files"][0]["messages"].as_u64().unwrap()
     );
+
+    // An independent indexed reader opens the copy (it rejects the crashed original).
+    let script = r#"
+import sys
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+def count(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return sum(1 for _ in reader.iter_decoded_messages())
+
+print(count(sys.argv[1]))
+try:
+    count(sys.argv[2])
+    print("original-readable")
+except Exception:
+    print("original-rejected")
+"#;
+    let py = Command::new("python3")
+        .args(["-c", script])
+        .arg(&recovered)
+        .arg(&file)
+        .output()
+        .expect("python3");
+    assert!(
+        py.status.success(),
+        "python: {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let out = String::from_utf8(py.stdout).unwrap();
+    let mut lines = out.lines();
+    let decoded: u64 = lines.next().unwrap().trim().parse().unwrap();
+    assert_eq!(decoded, r["files"][0]["messages"].as_u64().unwrap());
+    assert_eq!(lines.next(), Some("original-rejected"));
     std::fs::remove_dir_all(&dir).ok();
 }

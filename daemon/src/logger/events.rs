@@ -147,3 +147,53 @@ impl RateLimit {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(kind: EventKind, joint: u8, value: f64, value2: f64) -> EventRecord {
+        EventRecord {
+            cycle: 1,
+            scheduled_ns: 1_000_000,
+            level: EventLevel::Warn,
+            kind,
+            joint,
+            value,
+            value2,
+        }
+    }
+
+    #[test]
+    fn texts_name_the_joint_and_the_states() {
+        let names = vec!["hip".to_string(), "knee".to_string()];
+        let t = render(
+            &ev(EventKind::JointStateChanged, 1, 0x14 as f64, 8.0),
+            &names,
+        );
+        assert_eq!(t, "knee: AL state OP -> SAFE-OP+ERR");
+        let t = render(&ev(EventKind::JointLost, 7, 3.0, 0.0), &names);
+        assert_eq!(t, "joint#7: lost after 3 missed replies");
+        let t = render(
+            &ev(EventKind::DeadlineMissed, NO_JOINT, 2.0, 1500.0),
+            &names,
+        );
+        assert_eq!(t, "deadline missed: 2 cycle(s) skipped, woke 1.5 us late");
+    }
+
+    #[test]
+    fn rate_limit_holds_back_only_deadline_misses_beyond_the_limit() {
+        let mut rl = RateLimit::new(2, 1_000);
+        let miss = ev(EventKind::DeadlineMissed, NO_JOINT, 1.0, 0.0);
+        let lost = ev(EventKind::JointLost, 0, 3.0, 0.0);
+        assert!(rl.roll(0).is_none());
+        assert!(matches!(rl.judge(&miss), Verdict::Emit));
+        assert!(matches!(rl.judge(&miss), Verdict::Emit));
+        assert!(matches!(rl.judge(&miss), Verdict::Suppress));
+        assert!(matches!(rl.judge(&lost), Verdict::Emit));
+        assert!(rl.roll(999).is_none(), "window still open");
+        let summary = rl.roll(1_000).expect("window closed with one suppressed");
+        assert_eq!((summary.kind, summary.value), (EventKind::Suppressed, 1.0));
+        assert!(rl.take_summary().is_none());
+    }
+}
