@@ -183,7 +183,8 @@ impl Logger {
             if stopping && (drained || self.failed()) {
                 break;
             }
-            if !stopping {
+            // A producer faster than the disk (sim) keeps the queue non-empty: go on at once.
+            if !stopping && (drained || self.failed()) {
                 std::thread::sleep(POLL_INTERVAL);
             }
         }
@@ -210,10 +211,15 @@ impl Logger {
         }
     }
 
-    /// One drain of both queues, then a flush if one is due.
+    /// One drain of both queues, then a flush if one is due. At most one queue's worth of cycles
+    /// per pass, so a producer that never lets the queue empty cannot postpone the flush.
     fn pass(&mut self, hooks: &mut Hooks) -> Result<(), String> {
-        self.summary.queue_high_water = self.summary.queue_high_water.max(self.queues.cycles.len());
-        while let Some(rec) = self.queues.cycles.pop() {
+        let queued = self.queues.cycles.len();
+        self.summary.queue_high_water = self.summary.queue_high_water.max(queued);
+        for _ in 0..self.queues.cycles.capacity() {
+            let Some(rec) = self.queues.cycles.pop() else {
+                break;
+            };
             (hooks.on_cycle)(&rec);
             self.write_cycle(&rec)?;
         }
