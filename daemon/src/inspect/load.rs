@@ -1,0 +1,175 @@
+//! A log (one file or a session) decoded into typed messages: streamed one message at a time
+//! ([`scan`], constant memory, for summaries and CSV of hour-long logs) or collected ([`load`]).
+
+use super::read::{self, FileReport, Item};
+use rtmaster_shared::cdr::decode::{
+    self, ControllerStateMsg, CycleTimingMsg, DiagnosticArrayMsg, JointStateMsg, LogMsg,
+};
+use rtmaster_shared::cdr::schema::topic;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// Seconds since the run's start, inclusive bounds.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Window {
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
+}
+
+impl Window {
+    fn contains(&self, t_s: f64) -> bool {
+        self.from_s.is_none_or(|f| t_s >= f) && self.to_s.is_none_or(|t| t_s <= t)
+    }
+}
+
+/// Everything about a log except its per-message data.
+#[derive(Debug, Default, Clone)]
+pub struct LogInfo {
+    pub files: Vec<FileReport>,
+    /// The `rtmaster` metadata record of the first file.
+    pub metadata: BTreeMap<String, String>,
+    /// The `rtmaster_end` record of the last finished file.
+    pub end_metadata: Option<BTreeMap<String, String>>,
+    pub config_toml: Option<String>,
+    pub period_ns: u64,
+    pub start_wall_ns: u64,
+    pub joint_names: Vec<String>,
+    /// Messages per topic as stored (before the time window).
+    pub topic_counts: BTreeMap<String, u64>,
+    pub decode_errors: Vec<String>,
+}
+
+impl LogInfo {
+    pub fn complete(&self) -> bool {
+        self.files.iter().all(|f| f.complete)
+    }
+
+    /// Seconds since the run's start of a stamp.
+    pub fn time_s(&self, stamp_ns: u64) -> f64 {
+        stamp_ns.saturating_sub(self.start_wall_ns) as f64 * 1e-9
+    }
+
+    fn apply_metadata(&mut self) {
+        let m = &self.metadata;
+        self.period_ns = m.get("period_ns").and_then(|v| v.parse().ok()).unwrap_or(0);
+        self.start_wall_ns = m
+            .get("start_wall_ns")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        self.joint_names = m
+            .get("joints")
+            .map(|j| {
+                j.split(',')
+                    .filter(|s| !s.is_empty())
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default();
+    }
+}
+
+/// One decoded message.
+#[derive(Debug, Clone)]
+pub enum Msg {
+    JointState(JointStateMsg),
+    /// Boxed: five times the size of the others.
+    ControllerState(Box<ControllerStateMsg>),
+    CycleTiming(CycleTimingMsg),
+    Rosout(LogMsg),
+    Diagnostics(DiagnosticArrayMsg),
+}
+
+fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
+    let e = |e: rtmaster_shared::cdr::CdrError| format!("{t}: {e}");
+    Ok(Some(match t {
+        topic::JOINT_STATES => Msg::JointState(decode::joint_state(data).map_err(e)?),
+        topic::CONTROLLER_STATE => {
+            Msg::ControllerState(Box::new(decode::controller_state(data).map_err(e)?))
+        }
+        topic::CYCLE_TIMING => Msg::CycleTiming(decode::cycle_timing(data).map_err(e)?),
+        topic::ROSOUT => Msg::Rosout(decode::log(data).map_err(e)?),
+        topic::DIAGNOSTICS => Msg::Diagnostics(decode::diagnostic_array(data).map_err(e)?),
+        _ => return Ok(None),
+    }))
+}
+
+/// Reads every file of the log in order and hands each message of `topics` (all if `None`)
+/// inside `window` to `on_msg`, decoded, with the log's metadata known so far.
+pub fn scan(
+    path: &Path,
+    window: Window,
+    topics: Option<&[&str]>,
+    mut on_msg: impl FnMut(&LogInfo, Msg),
+) -> Result<LogInfo, String> {
+    let mut info = LogInfo::default();
+    for file in read::log_files(path)? {
+        let mut channels: HashMap<u16, String> = HashMap::new();
+        let report = read::read_file(&file, |item| match item {
+            Item::Channel { id, topic, .. } => {
+                channels.insert(id, topic);
+            }
+            Item::Metadata { name, metadata } if name == "rtmaster" && info.metadata.is_empty() => {
+                info.metadata = metadata;
+                info.apply_metadata();
+            }
+            Item::Metadata { name, metadata } if name == "rtmaster_end" => {
+                info.end_metadata = Some(metadata);
+            }
+            Item::Attachment { name, data, .. } if name == "config.toml" => {
+                info.config_toml
+                    .get_or_insert_with(|| String::from_utf8_lossy(&data).into_owned());
+            }
+            Item::Message { header, data } => {
+                let Some(t) = channels.get(&header.channel_id) else {
+                    info.decode_errors
+                        .push(format!("message on unknown channel {}", header.channel_id));
+                    return;
+                };
+                *info.topic_counts.entry(t.clone()).or_default() += 1;
+                if topics.is_some_and(|ts| !ts.contains(&t.as_str()))
+                    || !window.contains(info.time_s(header.log_time))
+                {
+                    return;
+                }
+                match decode_msg(t, &data) {
+                    Ok(Some(m)) => on_msg(&info, m),
+                    Ok(None) => {}
+                    Err(e) => info.decode_errors.push(e),
+                }
+            }
+            _ => {}
+        })?;
+        info.files.push(report);
+    }
+    Ok(info)
+}
+
+/// A whole log in memory (plots, tests). Prefer [`scan`] for long logs.
+#[derive(Debug, Default)]
+pub struct Log {
+    pub info: LogInfo,
+    pub joint_states: Vec<JointStateMsg>,
+    pub controller: Vec<ControllerStateMsg>,
+    pub timing: Vec<CycleTimingMsg>,
+    pub rosout: Vec<LogMsg>,
+    pub diagnostics: Vec<DiagnosticArrayMsg>,
+}
+
+impl std::ops::Deref for Log {
+    type Target = LogInfo;
+    fn deref(&self) -> &LogInfo {
+        &self.info
+    }
+}
+
+pub fn load(path: &Path, window: Window) -> Result<Log, String> {
+    let mut log = Log::default();
+    log.info = scan(path, window, None, |_, m| match m {
+        Msg::JointState(m) => log.joint_states.push(m),
+        Msg::ControllerState(m) => log.controller.push(*m),
+        Msg::CycleTiming(m) => log.timing.push(m),
+        Msg::Rosout(m) => log.rosout.push(m),
+        Msg::Diagnostics(m) => log.diagnostics.push(m),
+    })?;
+    Ok(log)
+}
