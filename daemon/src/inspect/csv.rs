@@ -1,0 +1,152 @@
+//! `--csv FILE --topic T`: one row per message, decoded fields, arrays expanded as `field[i]`
+//! (i = joint index in bus order, the order of `/joint_states` names). Floats are printed in
+//! Rust's shortest round-trip form, so a reader parses back the exact logged f64.
+
+use super::load::{Msg, Window, scan};
+use rtmaster_shared::cdr::schema::topic;
+use std::fmt::Display;
+use std::io::Write;
+use std::path::Path;
+
+fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Adds `name[i]` columns while the header is being built (first message); every row appends
+/// its values.
+struct Row<'a> {
+    header: Option<&'a mut Vec<String>>,
+    cells: Vec<String>,
+}
+
+impl Row<'_> {
+    fn cell(&mut self, name: &str, v: impl Display) {
+        if let Some(h) = self.header.as_mut() {
+            h.push(name.to_string());
+        }
+        self.cells.push(quote(&v.to_string()));
+    }
+    fn array<T: Display>(&mut self, name: &str, v: &[T]) {
+        for (i, x) in v.iter().enumerate() {
+            if let Some(h) = self.header.as_mut() {
+                h.push(format!("{name}[{i}]"));
+            }
+            self.cells.push(quote(&x.to_string()));
+        }
+    }
+}
+
+pub fn topics() -> [&'static str; 5] {
+    [
+        topic::JOINT_STATES,
+        topic::CONTROLLER_STATE,
+        topic::CYCLE_TIMING,
+        topic::DIAGNOSTICS,
+        topic::ROSOUT,
+    ]
+}
+
+fn fill(r: &mut Row<'_>, msg: &Msg) {
+    match msg {
+        Msg::JointState(m) => {
+            r.cell("stamp_ns", m.stamp_ns);
+            r.array("name", &m.name);
+            r.array("position", &m.position);
+            r.array("velocity", &m.velocity);
+            r.array("effort", &m.effort);
+        }
+        Msg::ControllerState(m) => {
+            r.cell("stamp_ns", m.stamp_ns);
+            r.cell("cycle", m.cycle);
+            r.cell("time_s", m.time_s);
+            r.cell("controller", &m.controller);
+            for (name, v) in m.float_fields() {
+                r.array(name, v);
+            }
+            r.array("position_counts", &m.position_counts);
+            r.array("statusword", &m.statusword);
+            r.array("al_status_code", &m.al_status_code);
+            r.array("al_state", &m.al_state);
+            r.array("reply_ok", &m.reply_ok);
+            r.array("consecutive_misses", &m.consecutive_misses);
+        }
+        Msg::CycleTiming(m) => {
+            r.cell("stamp_ns", m.stamp_ns);
+            r.cell("cycle", m.cycle);
+            r.cell("time_s", m.time_s);
+            r.cell("wake_latency_us", m.wake_latency_us);
+            r.cell("compute_us", m.compute_us);
+            r.cell("round_trip_us", m.round_trip_us);
+            r.cell("wkc_answered", m.wkc_answered);
+            r.cell("wkc_expected", m.wkc_expected);
+            r.cell("wkc_verdict", m.wkc_verdict);
+            r.cell("missed_deadlines_total", m.missed_deadlines_total);
+            r.cell("log_drops_total", m.log_drops_total);
+        }
+        Msg::Rosout(m) => {
+            r.cell("stamp_ns", m.stamp_ns);
+            r.cell("level", m.level);
+            r.cell("name", &m.name);
+            r.cell("msg", &m.msg);
+            r.cell("file", &m.file);
+            r.cell("function", &m.function);
+            r.cell("line", m.line);
+        }
+        Msg::Diagnostics(m) => {
+            r.cell("stamp_ns", m.stamp_ns);
+            for (i, s) in m.status.iter().enumerate() {
+                r.cell(&format!("status[{i}].level"), s.level);
+                r.cell(&format!("status[{i}].name"), &s.name);
+                r.cell(&format!("status[{i}].message"), &s.message);
+                for (k, v) in &s.values {
+                    r.cell(&format!("status[{i}].{k}"), v);
+                }
+            }
+        }
+    }
+}
+
+/// Streams the topic's messages of the log at `path` into `out`; returns the row count.
+pub fn write(path: &Path, window: Window, t: &str, out: &Path) -> Result<usize, String> {
+    if !topics().contains(&t) {
+        return Err(format!("unknown topic {t}; one of {}", topics().join(", ")));
+    }
+    let e = |e: std::io::Error| format!("{}: {e}", out.display());
+    let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(e)?);
+    let mut rows = 0usize;
+    let mut io_error = None;
+    scan(path, window, Some(&[t]), |_, msg| {
+        if io_error.is_some() {
+            return;
+        }
+        let mut header = Vec::new();
+        let mut row = Row {
+            header: (rows == 0).then_some(&mut header),
+            cells: Vec::new(),
+        };
+        fill(&mut row, &msg);
+        let cells = row.cells;
+        let mut line = || -> std::io::Result<()> {
+            if rows == 0 {
+                writeln!(w, "{}", header.join(","))?;
+            }
+            writeln!(w, "{}", cells.join(","))
+        };
+        match line() {
+            Ok(()) => rows += 1,
+            Err(x) => io_error = Some(x),
+        }
+    })?;
+    if let Some(x) = io_error {
+        return Err(e(x));
+    }
+    if rows == 0 {
+        writeln!(w).map_err(e)?;
+    }
+    w.flush().map_err(e)?;
+    Ok(rows)
+}
