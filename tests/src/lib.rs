@@ -457,3 +457,37 @@ pub fn spawn_emulator_watched(joint: &str, prefix: &str, config: Option<&Path>) 
     }
     Watched::spawn(joint, &mut cmd)
 }
+
+/// Every `.mcap` file under `dir` (recursively), sorted.
+pub fn mcap_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "mcap") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `rtmaster inspect --json PATH`: the summary, or the error text.
+pub fn inspect_json(path: &Path) -> Result<serde_json::Value, String> {
+    let out = Command::new(rtmaster_bin())
+        .args(["inspect", "--json"])
+        .arg(path)
+        .output()
+        .map_err(|e| e.to_string())?;
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).into_owned());
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())
+}

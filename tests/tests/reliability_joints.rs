@@ -112,13 +112,31 @@ fn sigkilled_joint_is_lost_within_the_limit_others_quick_stop_and_it_rejoins() {
     });
     let detection = quick_stop_frame - (last_reply + 1);
     let skipped = missed_after - missed_before;
+    // The monitor may miss frames on a busy machine (its buffer holds 2): the figure is exact only
+    // if it saw the frame just before the quick-stop one.
+    let exact = mon.with(|log| {
+        log.frames
+            .iter()
+            .any(|(_, _, f)| f.header.cycle + 1 == quick_stop_frame)
+    });
     eprintln!(
         "MEASURED kill: last reply to frame {last_reply}, quick stop in frame {quick_stop_frame}: lost after {detection} cycles without an answer (limit {LOST_AFTER}; master skipped {skipped} deadlines meanwhile)"
     );
     assert!(
-        detection >= LOST_AFTER && detection <= LOST_AFTER + skipped,
-        "detection {detection} cycles, limit {LOST_AFTER}, skipped deadlines {skipped}"
+        detection >= LOST_AFTER,
+        "declared lost before {LOST_AFTER} misses: {detection}"
     );
+    if exact {
+        assert!(
+            detection <= LOST_AFTER + skipped,
+            "detection {detection} cycles, limit {LOST_AFTER}, skipped deadlines {skipped}"
+        );
+    } else {
+        eprintln!(
+            "(monitor missed frame {}: {detection} is an upper bound)",
+            quick_stop_frame - 1
+        );
+    }
 
     emus[victim] = spawn_emulator_watched(&joints[victim], &prefix, None);
     let s = poll(Duration::from_secs(15), || {

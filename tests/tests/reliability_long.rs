@@ -1,0 +1,96 @@
+//! Issue 6, a long run: no growth of memory or file descriptors, counters consistent.
+//! Too long for CI: ignored by default. Run it with
+//! `RTMASTER_LONG_RUN_S=600 cargo test --release -p rtmaster-system-tests --test reliability_long -- --ignored --nocapture`
+//! (default 600 s).
+
+use rtmaster_system_tests::*;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Growth allowed between the sample after warm-up and the last one (page-cache noise, stdio).
+const RSS_SLACK_KIB: u64 = 1024;
+
+#[test]
+#[ignore = "long run (RTMASTER_LONG_RUN_S, default 600 s)"]
+fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
+    let secs: u64 = std::env::var("RTMASTER_LONG_RUN_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(600);
+    let warmup = (secs / 20).clamp(5, 30);
+    let prefix = unique_prefix("rel_long");
+    let logs = temp_dir("rel_long");
+    let joints = joint_names();
+    let mut d = Watched::spawn(
+        "rtmaster",
+        Command::new(rtmaster_bin())
+            .args(["run", "--duration", &secs.to_string(), "--prefix", &prefix])
+            .arg("--log-dir")
+            .arg(&logs),
+    );
+    let emus: Vec<Watched> = joints
+        .iter()
+        .map(|j| spawn_emulator_watched(j, &prefix, None))
+        .collect();
+    poll(Duration::from_secs(20), || {
+        status_raw(&prefix).filter(|s| s.contains("phase=running"))
+    })
+    .expect("the run starts");
+    let mut pids = vec![("rtmaster".to_string(), d.pid())];
+    pids.extend(emus.iter().map(|e| (e.name.clone(), e.pid())));
+    let start = Instant::now();
+    let mut first: Vec<Option<(u64, usize)>> = vec![None; pids.len()];
+    let mut last = first.clone();
+    let mut max_rss = vec![0u64; pids.len()];
+    let mut consistency_checks = 0;
+    while start.elapsed() < Duration::from_secs(secs.saturating_sub(5)) {
+        std::thread::sleep(Duration::from_secs(5));
+        let t = start.elapsed().as_secs();
+        for (i, (_, pid)) in pids.iter().enumerate() {
+            let Some(v) = rss_kib_and_fds(*pid) else {
+                continue;
+            };
+            if t >= warmup && first[i].is_none() {
+                first[i] = Some(v);
+            }
+            last[i] = Some(v);
+            max_rss[i] = max_rss[i].max(v.0);
+        }
+        if let Some(tab) = status_table(&prefix) {
+            let w = wkc_counts(&tab).unwrap();
+            let cycle: u64 = tab
+                .split(", cycle ")
+                .nth(1)
+                .and_then(|s| s.split_whitespace().next())
+                .and_then(|s| s.parse().ok())
+                .unwrap();
+            // Every cycle k is either judged (one WKC verdict) or skipped as a missed deadline;
+            // the verdict is counted before board.cycle = k is stored: the sum is k+1 or k+2.
+            let judged = w[0] + w[1] + w[2] + w[3];
+            assert!(
+                judged == cycle + 1 || judged == cycle + 2,
+                "WKC verdicts + missed deadlines {judged} vs cycle {cycle}: {tab}"
+            );
+            consistency_checks += 1;
+            eprintln!(
+                "t={t:>4}s cycle={cycle} wkc={w:?} daemon={:?} emu0={:?}",
+                last[0], last[1]
+            );
+        }
+    }
+    let (st, out) = d.wait_timeout(Duration::from_secs(30));
+    for (i, (name, _)) in pids.iter().enumerate() {
+        let (a, b) = (first[i].unwrap(), last[i].unwrap());
+        eprintln!(
+            "MEASURED long run {secs} s: {name}: RSS {} → {} KiB (max {}), fds {} → {}",
+            a.0, b.0, max_rss[i], a.1, b.1
+        );
+        assert!(b.0 <= a.0 + RSS_SLACK_KIB, "{name}: RSS grew {a:?} → {b:?}");
+        assert!(b.1 <= a.1, "{name}: descriptors grew {a:?} → {b:?}");
+    }
+    assert!(consistency_checks >= 2);
+    eprintln!("daemon summary:\n{out}");
+    assert!(st.success(), "the long run completes: {}", d.stderr_text());
+    drop(emus);
+    let _ = std::fs::remove_dir_all(logs);
+}
