@@ -10,7 +10,9 @@ mod run;
 pub use divergence::DivergenceCheck;
 pub use run::{SimOutcome, simulate, simulate_with_delay};
 
+use crate::logger::{self, RunInfo};
 use rtmaster_shared::config::{Config, ControllerKind, GainLaw, ScenarioName, SlidingUnit};
+use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -103,6 +105,53 @@ pub fn configure(args: &Args) -> Result<Config, String> {
     Ok(cfg)
 }
 
+fn sim_event(
+    cfg: &Config,
+    cycle: u64,
+    level: EventLevel,
+    kind: EventKind,
+    joint: u8,
+    value: f64,
+) -> EventRecord {
+    EventRecord {
+        cycle,
+        scheduled_ns: cycle * cfg.cycle.period_ns,
+        level,
+        kind,
+        joint,
+        value,
+        value2: 0.0,
+    }
+}
+
+/// The log's last word on a run: finished, or where it diverged.
+fn end_event(cfg: &Config, o: &SimOutcome) -> EventRecord {
+    match &o.divergence {
+        Some(d) => {
+            let joint = cfg
+                .joint_names()
+                .position(|n| n == d.joint)
+                .map_or(NO_JOINT, |j| j as u8);
+            sim_event(
+                cfg,
+                d.cycle,
+                EventLevel::Error,
+                EventKind::Diverged,
+                joint,
+                d.value,
+            )
+        }
+        None => sim_event(
+            cfg,
+            o.cycles_run.saturating_sub(1),
+            EventLevel::Info,
+            EventKind::RunFinished,
+            NO_JOINT,
+            o.cycles_run as f64,
+        ),
+    }
+}
+
 pub fn kinds(choice: ControllerChoice) -> Vec<ControllerKind> {
     match choice {
         ControllerChoice::Tdc => vec![ControllerKind::Tdc],
@@ -140,24 +189,70 @@ pub fn main(args: Args) -> Result<(), String> {
     let started = Instant::now();
     let kinds = kinds(args.controller);
     let want_trace = args.csv.is_some();
+    let log_dir = (!args.no_log && cfg.log.enabled).then(|| {
+        args.log
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(&cfg.log.dir))
+    });
+    let stamp = logger::session_name("sim");
     let delay_substeps = (args.torque_delay_us * 1e3 / cfg.model.substep_ns as f64)
         .round()
         .max(0.0) as u32;
     // Each controller runs on its own thread: the runs are independent.
-    let results: Vec<(SimOutcome, Vec<csv::TraceRow>)> = std::thread::scope(|scope| {
+    type RunResult = Result<(SimOutcome, Vec<csv::TraceRow>, Option<PathBuf>), String>;
+    let results: Vec<RunResult> = std::thread::scope(|scope| {
         let handles: Vec<_> = kinds
             .iter()
             .map(|&kind| {
                 let cfg = &cfg;
-                scope.spawn(move || {
+                let (log_dir, stamp) = (log_dir.clone(), stamp.clone());
+                scope.spawn(move || -> RunResult {
                     let mut trace = Vec::new();
+                    let log = match &log_dir {
+                        Some(dir) => {
+                            let session = format!("{stamp}-{}", kind.as_str());
+                            let mut info =
+                                RunInfo::from_config(cfg, &session, "sim", "none (simulation)");
+                            info.controller = kind.as_str().to_string();
+                            let (producer, handle) =
+                                logger::start(cfg, dir, info).map_err(|e| {
+                                    format!("starting the log in {}: {e}", dir.display())
+                                })?;
+                            Some((producer, handle, dir.join(session)))
+                        }
+                        None => None,
+                    };
+                    if let Some((producer, _, _)) = &log {
+                        producer.push_event_waiting(&sim_event(
+                            cfg,
+                            0,
+                            EventLevel::Info,
+                            EventKind::RunStarted,
+                            NO_JOINT,
+                            cfg.cycle.period_ns as f64,
+                        ));
+                    }
                     let outcome =
                         simulate_with_delay(cfg, kind, &check, delay_substeps, &mut |r| {
                             if want_trace {
                                 trace.push(csv::TraceRow::from_record(r));
                             }
+                            if let Some((producer, _, _)) = &log {
+                                // The simulation outruns real time: wait for room rather than drop.
+                                producer.push_cycle_waiting(r);
+                            }
                         });
-                    (outcome, trace)
+                    let session = match log {
+                        Some((producer, handle, session)) => {
+                            producer.push_event_waiting(&end_event(cfg, &outcome));
+                            handle.finish().map_err(|e| {
+                                format!("finishing the log {}: {e}", session.display())
+                            })?;
+                            Some(session)
+                        }
+                        None => None,
+                    };
+                    Ok((outcome, trace, session))
                 })
             })
             .collect();
@@ -167,10 +262,17 @@ pub fn main(args: Args) -> Result<(), String> {
             .collect()
     });
     let wall_s = started.elapsed().as_secs_f64();
-    if let Some(path) = &args.csv {
-        csv::write(path, &cfg, &results).map_err(|e| format!("writing {}: {e}", path.display()))?;
+    let mut runs = Vec::new();
+    let mut sessions = Vec::new();
+    for r in results {
+        let (outcome, trace, session) = r?;
+        runs.push((outcome, trace));
+        sessions.extend(session);
     }
-    let outcomes: Vec<&SimOutcome> = results.iter().map(|(o, _)| o).collect();
+    if let Some(path) = &args.csv {
+        csv::write(path, &cfg, &runs).map_err(|e| format!("writing {}: {e}", path.display()))?;
+    }
+    let outcomes: Vec<&SimOutcome> = runs.iter().map(|(o, _)| o).collect();
     if args.json {
         println!(
             "{}",
@@ -178,6 +280,9 @@ pub fn main(args: Args) -> Result<(), String> {
         );
     } else {
         print!("{}", report::text(&cfg, &outcomes, wall_s));
+        for s in &sessions {
+            println!("log: {}", s.display());
+        }
     }
     Ok(())
 }
