@@ -124,8 +124,9 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
 
     // (name, bad frame builder given the next good cycle k and the last accepted one, field)
     type Build = Box<dyn Fn(u64) -> LegFrame>;
+    type Case = (&'static str, Build, fn(&RejectCounters) -> u32);
     let enable = cw::ENABLE_OPERATION_CMD;
-    let cases: Vec<(&str, Build, fn(&RejectCounters) -> u32)> = vec![
+    let cases: Vec<Case> = vec![
         (
             "foreign master",
             Box::new(move |k| frame(M + 1, k + 1000, enable, op, 1000)),

@@ -100,11 +100,8 @@ fn sigkilled_joint_is_lost_within_the_limit_others_quick_stop_and_it_rejoins() {
             .frames
             .iter()
             .filter(|(_, _, f)| f.header.cycle > l)
-            .filter(|(_, leg, f)| {
-                // another joint of the same leg (slot 0) or of the other leg commanded to quick stop
-                (*leg == 0 && f.joints[0].controlword == cw::QUICK_STOP)
-                    || (*leg == 1 && f.joints[0].controlword == cw::QUICK_STOP)
-            })
+            // slot 0 of either leg (r_hip_pitch, l_hip_pitch), never the victim, commanded to quick stop
+            .filter(|(_, _, f)| f.joints[0].controlword == cw::QUICK_STOP)
             .map(|(_, _, f)| f.header.cycle)
             .min()
             .expect("a quick-stop frame was seen");

@@ -131,10 +131,10 @@ pub fn main(args: Args) -> Result<(), String> {
     match (summary.completed, summary.error) {
         (true, _) => Ok(()),
         (false, Some(e)) => Err(e),
-        (false, None) if master::stopped_on_request(&board) => {
+        // No error: stopped on request (SIGTERM/SIGINT, `rtmaster stop`), an orderly stop.
+        (false, None) => {
             eprintln!("rtmaster launch: stopped on request before the trajectory completed");
             Ok(())
         }
-        (false, None) => Err("stopped before the trajectory completed".into()),
     }
 }

@@ -325,23 +325,17 @@ pub fn main(args: Args) -> Result<(), String> {
         clock.as_str(),
         kind.as_str()
     );
-    let board = running.board.clone();
     let s = running.wait();
     print!("{}", s.render_timing());
     match (s.completed, s.error) {
         (true, _) => Ok(()),
         (false, Some(e)) => Err(e),
-        // SIGTERM/SIGINT or `rtmaster stop`: an orderly stop (joints to SAFE-OP, queue drained) is
-        // a success, so systemd does not mark the unit failed.
-        (false, None) if stopped_on_request(&board) => {
+        // Every other way the loop ends sets an error (identity mismatch, start-up timeout,
+        // controller fault): this is SIGTERM/SIGINT or `rtmaster stop`, an orderly stop (joints to
+        // SAFE-OP, queue drained), which exits 0 so systemd does not mark the unit failed.
+        (false, None) => {
             eprintln!("rtmaster: stopped on request before the trajectory completed");
             Ok(())
         }
-        (false, None) => Err("stopped before the trajectory completed".into()),
     }
-}
-
-/// Whether the run was ended by SIGTERM/SIGINT or `rtmaster stop`.
-pub fn stopped_on_request(board: &Board) -> bool {
-    rt::signalled() || board.stop_requested()
 }
