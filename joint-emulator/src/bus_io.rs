@@ -103,7 +103,19 @@ pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
         }
         let mut newest: Option<LegFrame> = None;
         while let Ok(Some(s)) = frames.receive() {
-            newest = Some(*s.payload());
+            let f = *s.payload();
+            // A frame this drive refuses (another publisher's, stale, malformed, ...) must not hide
+            // a valid one read in the same wake-up: count it now (no state change), keep the newest
+            // acceptable one.
+            if joint
+                .drive
+                .validate(&f.header, &f.joints[spec.in_leg])
+                .is_err()
+            {
+                let _ = joint.on_frame(&f, wait::monotonic_ns());
+                continue;
+            }
+            newest = Some(f);
         }
         if let Some(f) = newest {
             let arrived = wait::monotonic_ns();

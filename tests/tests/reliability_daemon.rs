@@ -77,13 +77,21 @@ fn killed_daemon_every_watchdog_turns_torque_off_and_the_next_start_runs() {
                 .join("\n")
         )
     });
-    let last_frame = mon.with(|log| log.frames.iter().map(|(t, _, _)| *t).max().unwrap());
+    // The last frame's sync time (CLOCK_MONOTONIC, realtime clock): when it was due on the bus;
+    // it is sent within the cycle's compute time (~50 µs) after that.
+    let last_frame = mon.with(|log| {
+        log.frames
+            .iter()
+            .max_by_key(|(_, _, f)| f.header.cycle)
+            .map(|(_, _, f)| f.header.sync_time_ns)
+            .unwrap()
+    });
     let ms: Vec<f64> = tripped
         .iter()
         .map(|t| t.saturating_sub(last_frame) as f64 * 1e-6)
         .collect();
     eprintln!(
-        "MEASURED daemon SIGKILL: torque off after {} ms from the last frame (watchdog 100 ms)",
+        "MEASURED daemon SIGKILL: torque off after {} ms from the last frame's sync time (watchdog 100 ms)",
         ms.iter()
             .map(|m| format!("{m:.1}"))
             .collect::<Vec<_>>()

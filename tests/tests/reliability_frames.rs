@@ -16,6 +16,18 @@ use std::time::{Duration, Instant};
 
 const M: u64 = 0x5eed_0001;
 
+/// The process is in state T (stopped).
+fn stopped(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit(')')
+                .next()
+                .map(|r| r.trim_start().starts_with('T'))
+        })
+        .unwrap_or(false)
+}
+
 #[test]
 fn bad_frames_are_rejected_counted_and_never_applied() {
     let prefix = unique_prefix("rel_frames");
@@ -72,9 +84,8 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
         publisher.send_copy(*f).unwrap();
         notifier.notify().unwrap();
     };
-    // Send a good frame and wait for its reply (re-sending the wake-up until it comes).
-    let exchange = |f: &LegFrame| -> JointReply {
-        send(f);
+    // Wait for the reply to a good frame (re-sending the wake-up until it comes).
+    let wait_reply = |f: &LegFrame| -> JointReply {
         let start = Instant::now();
         let mut last_notify = Instant::now();
         loop {
@@ -97,6 +108,10 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
             }
             std::thread::sleep(Duration::from_micros(200));
         }
+    };
+    let exchange = |f: &LegFrame| -> JointReply {
+        send(f);
+        wait_reply(f)
     };
     let op = AlState::Op as u8;
     let walk = [
@@ -219,6 +234,33 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
         }
         report.push(format!("{name}: rejected and counted (tries {tries})"));
     }
+    // A good frame followed at once by a bad one (both read in one wake-up): the bad one must not
+    // hide the good one (joint-emulator/src/bus_io.rs keeps the newest *acceptable* frame).
+    for i in 0..20 {
+        let before = r.rejects;
+        let good = frame(M, k, enable, op, 200 + i);
+        // Stopped, the joint cannot read the first before the second is in: one drain holds both.
+        emu.signal(libc::SIGSTOP);
+        poll(Duration::from_secs(5), || stopped(emu.pid()).then_some(())).expect("stopped");
+        send(&good);
+        send(&frame(M + 7, k + 5000, enable, op, 0));
+        emu.signal(libc::SIGCONT);
+        r = wait_reply(&good);
+        k += 1;
+        assert_eq!(r.tx.torque_actual_inc, 200 + i);
+        // counted now or with the next frame
+        let _ = before;
+    }
+    r = exchange(&frame(M, k, enable, op, 0));
+    k += 1;
+    let _ = k;
+    assert_eq!(
+        r.rejects.foreign_master,
+        1 + 20,
+        "every shadow attempt counted: {:?}",
+        r.rejects
+    );
+    report.push("good+bad in one wake-up ×20: good answered, bad counted".into());
     let c = r.rejects;
     eprintln!(
         "MEASURED bad frames: {}\nfinal counters {c:?}",
@@ -233,7 +275,7 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
             c.unsupported_mode,
             c.malformed
         ),
-        (1, 1, 2, 1, 1, 2)
+        (21, 1, 2, 1, 1, 2)
     );
     assert_eq!(c.watchdog_trips, 0);
     emu.signal(libc::SIGTERM);
@@ -282,6 +324,9 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
                 .unwrap()
         })
         .sum();
+    // Baseline: the same 500 ms window without an intruder.
+    let base0 = wkc_counts(&status_table(&prefix).unwrap()).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
     let before = wkc_counts(&status_table(&prefix).unwrap()).unwrap();
     let node = services::node(&format!("{prefix}-intruder")).unwrap();
     let frames = services::leg_frame(&node, &names.leg_frame("right"), Role::User).unwrap();
@@ -337,8 +382,9 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
         })
         .sum();
     eprintln!(
-        "MEASURED foreign publisher: {sent} frames sent in 300 ms; rejected per joint {rejected:?}; INCOMPLETE cycles during the flood {}, ZERO {}, lost events {}",
+        "MEASURED foreign publisher: {sent} frames sent in 300 ms; rejected per joint {rejected:?}; INCOMPLETE cycles in the 500 ms with the flood {} (the 500 ms before: {}), ZERO {}, lost events {}",
         after[1] - before[1],
+        before[1] - base0[1],
         after[2] - before[2],
         lost_after - lost_before
     );

@@ -13,20 +13,24 @@ const JOINT: usize = 2; // r_ankle_pitch
 #[test]
 fn nan_controller_output_turns_torque_off_and_is_logged_with_joint_and_value() {
     let prefix = unique_prefix("rel_nan");
+    let logs = temp_dir("rel_nan");
     let mon = BusMonitor::start(&prefix);
     let mut d = Watched::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args([
-            "run",
-            "--duration",
-            "3",
-            "--controller",
-            "tdc",
-            "--prefix",
-            &prefix,
-            "--inject-nan",
-            &format!("{NAN_AT}:{JOINT}"),
-        ]),
+        Command::new(rtmaster_bin())
+            .args([
+                "run",
+                "--duration",
+                "3",
+                "--controller",
+                "tdc",
+                "--prefix",
+                &prefix,
+                "--inject-nan",
+                &format!("{NAN_AT}:{JOINT}"),
+            ])
+            .arg("--log-dir")
+            .arg(&logs),
     );
     let _emus: Vec<Watched> = joint_names()
         .iter()
@@ -45,7 +49,7 @@ fn nan_controller_output_turns_torque_off_and_is_logged_with_joint_and_value() {
     let text = format!("{out}\n{err}");
     let fault = text
         .lines()
-        .find(|l| l.contains("controller fault"))
+        .find(|l| l.contains("controller fault:"))
         .unwrap_or_else(|| panic!("fault reported: {text}"));
     assert!(
         fault.contains(&format!("joint {JOINT}")) && fault.contains("NaN"),
