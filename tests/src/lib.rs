@@ -491,3 +491,32 @@ pub fn inspect_json(path: &Path) -> Result<serde_json::Value, String> {
     }
     serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())
 }
+
+/// `rtmaster inspect PATH --csv FILE --topic TOPIC`: the header and the rows.
+pub fn inspect_csv(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Vec<String>>), String> {
+    let out_file = std::env::temp_dir().join(format!("{}.csv", unique_prefix("inspect")));
+    let out = Command::new(rtmaster_bin())
+        .arg("inspect")
+        .arg(path)
+        .arg("--csv")
+        .arg(&out_file)
+        .args(["--topic", topic])
+        .output()
+        .map_err(|e| e.to_string())?;
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).into_owned());
+    }
+    let text = std::fs::read_to_string(&out_file).map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_file(&out_file);
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    Ok((header, rows))
+}

@@ -349,3 +349,154 @@ fn joint_with_other_gear_ratio_is_refused_at_preop() {
 fn joint_with_other_encoder_bits_is_refused_at_preop() {
     identity_mismatch("encoder_bits", ("encoder_bits = 13", "encoder_bits = 14"));
 }
+
+/// The same kill, measured from the MCAP log: the victim's last logged reply (reply_ok), the
+/// JointLost event, the cycles with a miss in between, the others' quick stop and the rejoin —
+/// and no cycle missing from the log.
+#[test]
+fn sigkilled_joint_measured_from_the_log() {
+    let prefix = unique_prefix("rel_kill_log");
+    let logs = temp_dir("rel_kill_log");
+    let joints = joint_names();
+    let mut d = Watched::spawn(
+        "rtmaster",
+        Command::new(rtmaster_bin())
+            .args([
+                "run",
+                "--duration",
+                "30",
+                "--controller",
+                "tdc",
+                "--prefix",
+                &prefix,
+            ])
+            .arg("--log-dir")
+            .arg(&logs),
+    );
+    let mut emus: Vec<Watched> = joints
+        .iter()
+        .map(|j| spawn_emulator_watched(j, &prefix, None))
+        .collect();
+    wait_all_enabled(&prefix, &joints);
+    std::thread::sleep(Duration::from_millis(300));
+    let victim = 1usize;
+    emus[victim].signal(libc::SIGKILL);
+    let _ = emus[victim].wait_timeout(Duration::from_secs(5));
+    poll(Duration::from_secs(5), || {
+        status_raw(&prefix)
+            .filter(|s| joint_field(s, &joints[victim], "lost").as_deref() == Some("1"))
+    })
+    .expect("lost");
+    std::thread::sleep(Duration::from_millis(200));
+    emus[victim] = spawn_emulator_watched(&joints[victim], &prefix, None);
+    poll(Duration::from_secs(15), || {
+        status_raw(&prefix).filter(|s| {
+            all_enabled(s, &joints)
+                && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
+        })
+    })
+    .expect("rejoined");
+    std::thread::sleep(Duration::from_millis(200));
+    stop_daemon(&prefix, &mut d);
+    let session = mcap_files(&logs)
+        .first()
+        .and_then(|f| f.parent().map(|p| p.to_path_buf()))
+        .expect("an MCAP session was written");
+    let s = inspect_json(&session).unwrap();
+    assert_eq!(s["complete"], true, "{s}");
+    let events = s["events"].as_array().unwrap();
+    let ev_cycle = |kind: &str| {
+        events
+            .iter()
+            .find(|e| {
+                e["kind"] == kind
+                    && e["text"]
+                        .as_str()
+                        .is_some_and(|t| kind == "QuickStop" || t.contains(&joints[victim]))
+            })
+            .and_then(|e| e["cycle"].as_u64())
+            .unwrap_or_else(|| panic!("{kind} event for {}: {events:?}", joints[victim]))
+    };
+    let (lost_at, qs_at, rec_at) = (
+        ev_cycle("JointLost"),
+        ev_cycle("QuickStop"),
+        ev_cycle("JointRecovered"),
+    );
+    let (h, rows) = inspect_csv(&session, "/rtmaster/controller_state").unwrap();
+    let col = |name: &str| {
+        h.iter()
+            .position(|c| c == name)
+            .unwrap_or_else(|| panic!("{name} in {h:?}"))
+    };
+    let (c_cycle, c_ok, c_miss) = (
+        col("cycle"),
+        col(&format!("reply_ok[{victim}]")),
+        col(&format!("consecutive_misses[{victim}]")),
+    );
+    let c_sw: Vec<usize> = (0..joints.len())
+        .map(|j| col(&format!("statusword[{j}]")))
+        .collect();
+    let num = |r: &Vec<String>, c: usize| r[c].parse::<f64>().unwrap() as u64;
+    let last_ok = rows
+        .iter()
+        .filter(|r| num(r, c_cycle) < lost_at && num(r, c_ok) == 1)
+        .map(|r| num(r, c_cycle))
+        .max()
+        .expect("the victim answered before the kill");
+    let misses_between = rows
+        .iter()
+        .filter(|r| num(r, c_cycle) > last_ok && num(r, c_cycle) <= lost_at && num(r, c_ok) == 0)
+        .count() as u64;
+    let at_lost = rows
+        .iter()
+        .find(|r| num(r, c_cycle) == lost_at)
+        .expect("the lost cycle is logged");
+    let all_qs = rows
+        .iter()
+        .filter(|r| num(r, c_cycle) >= lost_at)
+        .find(|r| {
+            (0..joints.len()).filter(|&j| j != victim).all(|j| {
+                Cia402State::from_statusword(num(r, c_sw[j]) as u16) == Cia402State::QuickStopActive
+            })
+        })
+        .map(|r| num(r, c_cycle))
+        .expect("the others reach quick stop active");
+    let first_back = rows
+        .iter()
+        .filter(|r| num(r, c_cycle) > lost_at && num(r, c_ok) == 1)
+        .map(|r| num(r, c_cycle))
+        .min()
+        .expect("the victim answers again");
+    let enabled_again = rows
+        .iter()
+        .filter(|r| num(r, c_cycle) >= first_back)
+        .find(|r| {
+            (0..joints.len()).all(|j| {
+                Cia402State::from_statusword(num(r, c_sw[j]) as u16)
+                    == Cia402State::OperationEnabled
+            })
+        })
+        .map(|r| num(r, c_cycle))
+        .expect("everyone enabled again");
+    eprintln!(
+        "MEASURED kill (log): last reply_ok at cycle {last_ok}, JointLost at {lost_at} ({misses_between} logged cycles with a miss, consecutive_misses {}), QuickStop event at {qs_at}, others quick-stop-active (statusword) at {all_qs} (+{}), victim answers again at {first_back}, JointRecovered at {rec_at}, all enabled at {enabled_again} (+{} after its first answer); log: {} cycles, {} missing, {} drops",
+        at_lost[c_miss],
+        all_qs - lost_at,
+        enabled_again - first_back,
+        s["cycles_logged"],
+        s["cycles_missing"],
+        s["log_drops_total"]
+    );
+    assert_eq!(
+        misses_between, LOST_AFTER,
+        "lost after exactly {LOST_AFTER} logged misses"
+    );
+    assert_eq!(num(at_lost, c_miss), LOST_AFTER);
+    assert_eq!(
+        qs_at, lost_at,
+        "quick stop commanded in the cycle the loss was detected"
+    );
+    assert!(rec_at >= first_back);
+    assert_eq!(s["cycles_missing"], 0, "no cycle missing from the log: {s}");
+    let _ = std::fs::remove_dir_all(logs);
+}
