@@ -520,3 +520,11 @@ pub fn inspect_csv(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Vec<Str
         .collect();
     Ok((header, rows))
 }
+
+/// One bus test at a time within a test binary: six emulators and a daemon at SCHED_FIFO per test,
+/// several at once on two cores, make every test measure the others' load instead of its fault.
+/// Hold the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}

@@ -45,6 +45,7 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 /// iceoryx2's own global management segment is the one measured exception (mode 0666).
 #[test]
 fn shared_memory_and_sockets_are_owner_only() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_perm");
     let (_d, _emus) = start(&prefix);
     let uid = unsafe { libc::getuid() };
@@ -97,6 +98,7 @@ fn shared_memory_and_sockets_are_owner_only() {
 /// Another (unprivileged) user cannot ask the daemon, stop it, or join as a joint.
 #[test]
 fn another_user_cannot_ask_stop_or_join() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_user");
     let (_d, _emus) = start(&prefix);
     let as_nobody = |bin: PathBuf, args: &[&str]| {
@@ -178,6 +180,7 @@ fn net_inodes(pid: i32, table: &str) -> HashSet<u64> {
 /// are Unix-domain ones (iceoryx2 events).
 #[test]
 fn no_network_sockets_in_daemon_or_emulators() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_net");
     let (d, emus) = start(&prefix);
     let mut pids = vec![("rtmaster".to_string(), d.pid())];

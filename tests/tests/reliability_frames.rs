@@ -30,6 +30,7 @@ fn stopped(pid: i32) -> bool {
 
 #[test]
 fn bad_frames_are_rejected_counted_and_never_applied() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_frames");
     let names = ServiceNames::new(&prefix);
     let (leg, joint) = ("right", "r_hip_pitch");
@@ -288,6 +289,7 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
 /// is untouched. Measured: how many genuine cycles the flood cost.
 #[test]
 fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_foreign");
     let names = ServiceNames::new(&prefix);
     let mut d = Watched::spawn(

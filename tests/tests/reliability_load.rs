@@ -77,6 +77,7 @@ fn numbers(line: &str) -> Vec<u64> {
 
 #[test]
 fn loaded_cores_no_crash_misses_counted_and_reported() {
+    let _serial = serial();
     let load = Load::start();
     std::thread::sleep(Duration::from_millis(300));
     let prefix = unique_prefix("rel_load");

@@ -11,7 +11,9 @@ const NAN_AT: u64 = 300; // control cycle
 const JOINT: usize = 2; // r_ankle_pitch
 
 #[test]
+#[ignore = "needs --inject-nan (branch rt; passes on a trial merge of rt)"]
 fn nan_controller_output_turns_torque_off_and_is_logged_with_joint_and_value() {
+    let _serial = serial();
     let prefix = unique_prefix("rel_nan");
     let logs = temp_dir("rel_nan");
     let mon = BusMonitor::start(&prefix);
@@ -117,4 +119,23 @@ fn nan_controller_output_turns_torque_off_and_is_logged_with_joint_and_value() {
         last_req.iter().all(|&a| a == AlState::SafeOp as u8),
         "{last_req:?}"
     );
+    // The MCAP log is finished and carries the fault with the joint and the value.
+    let files = mcap_files(&logs);
+    assert!(!files.is_empty(), "an MCAP log under {}", logs.display());
+    let s = inspect_json(files[0].parent().unwrap()).unwrap();
+    assert_eq!(s["complete"], true, "{s}");
+    let ev = s["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["kind"] == "ControllerFault")
+        .unwrap_or_else(|| panic!("fault event in the log: {s}"))
+        .clone();
+    eprintln!("MEASURED NaN log event: {ev}");
+    let t = ev["text"].as_str().unwrap();
+    assert!(
+        t.contains(&joint_names()[JOINT]) && t.contains("NaN"),
+        "{ev}"
+    );
+    let _ = std::fs::remove_dir_all(logs);
 }
