@@ -201,10 +201,6 @@ fn sigterm_and_sigint_bring_joints_to_safe_op_and_exit_zero() {
             for (_, j, r) in &log.replies {
                 states[*j] = Some((r.tx.al_state, r.tx.statusword));
             }
-            let counts: Vec<usize> = (0..states.len())
-                .map(|j| log.replies.iter().filter(|(_, i, _)| *i == j).count())
-                .collect();
-            eprintln!("replies seen per joint: {counts:?}");
             (req, states)
         });
         eprintln!(
