@@ -91,6 +91,54 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
     assert!(consistency_checks >= 2);
     eprintln!("daemon summary:\n{out}");
     assert!(st.success(), "the long run completes: {}", d.stderr_text());
+    // The log against the daemon's own counters (when this build's `run` writes MCAP).
+    let nums = |prefix: &str| -> Vec<u64> {
+        out.lines()
+            .find(|l| l.contains(prefix))
+            .unwrap_or_else(|| panic!("{prefix:?} in {out}"))
+            .split(|c: char| !c.is_ascii_digit() && c != '.')
+            .filter(|t| !t.is_empty() && !t.contains('.'))
+            .filter_map(|t| t.parse().ok())
+            .collect()
+    };
+    let cycles = nums(" cycles (")[0];
+    let w = nums("WKC complete");
+    let files = mcap_files(&logs);
+    if files.is_empty() {
+        eprintln!(
+            "MEASURED long run log: none written by this build (`run` without the MCAP logger)"
+        );
+    } else {
+        let s = inspect_json(files[0].parent().unwrap()).expect("inspect the long run's log");
+        let g = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+        eprintln!(
+            "MEASURED long run log: {} files, complete {}, cycles logged {} + missing {} vs daemon {cycles}; WKC {}/{}/{} vs {}/{}/{}; missed {} vs {}; drops {}",
+            files.len(),
+            s["complete"],
+            g("cycles_logged"),
+            g("cycles_missing"),
+            g("wkc_complete"),
+            g("wkc_incomplete"),
+            g("wkc_zero"),
+            w[0],
+            w[1],
+            w[2],
+            g("missed_deadlines_total"),
+            w[3],
+            g("log_drops_total")
+        );
+        assert_eq!(s["complete"], true);
+        assert_eq!(g("log_drops_total"), 0);
+        assert_eq!(
+            g("cycles_logged") + g("cycles_missing"),
+            cycles - g("first_cycle")
+        );
+        assert_eq!(
+            [g("wkc_complete"), g("wkc_incomplete"), g("wkc_zero")],
+            [w[0], w[1], w[2]]
+        );
+        assert_eq!(g("missed_deadlines_total"), w[3]);
+    }
     drop(emus);
     let _ = std::fs::remove_dir_all(logs);
 }
