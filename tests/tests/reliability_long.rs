@@ -79,14 +79,17 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
         }
     }
     let (st, out) = d.wait_timeout(Duration::from_secs(30));
+    // Report everything first, then judge (a 10-minute run should not stop at the first finding).
+    let mut growth = Vec::new();
     for (i, (name, _)) in pids.iter().enumerate() {
         let (a, b) = (first[i].unwrap(), last[i].unwrap());
         eprintln!(
             "MEASURED long run {secs} s: {name}: RSS {} → {} KiB (max {}), fds {} → {}",
             a.0, b.0, max_rss[i], a.1, b.1
         );
-        assert!(b.0 <= a.0 + RSS_SLACK_KIB, "{name}: RSS grew {a:?} → {b:?}");
-        assert!(b.1 <= a.1, "{name}: descriptors grew {a:?} → {b:?}");
+        if b.0 > a.0 + RSS_SLACK_KIB || b.1 > a.1 {
+            growth.push(format!("{name}: RSS/fds grew {a:?} → {b:?}"));
+        }
     }
     assert!(consistency_checks >= 2);
     eprintln!("daemon summary:\n{out}");
@@ -139,6 +142,10 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
         );
         assert_eq!(g("missed_deadlines_total"), w[3]);
     }
+    assert!(
+        growth.is_empty(),
+        "no growth of memory or descriptors: {growth:?}"
+    );
     drop(emus);
     let _ = std::fs::remove_dir_all(logs);
 }
