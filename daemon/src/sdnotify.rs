@@ -12,9 +12,6 @@
 //! `@name` for an abstract socket). Without `NOTIFY_SOCKET` (not started by systemd) every function
 //! here is a no-op, so `rtmaster run` behaves the same from a shell.
 
-// Until `rtmaster run` (daemon/src/master/, another branch) calls these, only the tests use them.
-#![cfg_attr(not(test), allow(dead_code))]
-
 use std::io;
 use std::os::linux::net::SocketAddrExt;
 use std::os::unix::net::{SocketAddr, UnixDatagram};
@@ -143,7 +140,8 @@ pub struct Heartbeat {
 }
 
 impl Heartbeat {
-    /// A heartbeat at cycle 0.
+    /// A heartbeat at cycle 0 (the daemon's board uses `Default`; the tests name it).
+    #[cfg(test)]
     pub fn new() -> Heartbeat {
         Heartbeat::default()
     }

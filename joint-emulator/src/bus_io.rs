@@ -1,7 +1,7 @@
 //! The emulator's ports and its loop: sleep on the frame event, answer, repeat.
 
 use crate::joint::Joint;
-use crate::{JointSpec, rt};
+use crate::{JointSpec, SlowReply, signals};
 use iceoryx2::prelude::*;
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::wait::{self, FdWait};
@@ -19,7 +19,7 @@ fn wait_for<T>(what: &str, mut open: impl FnMut() -> Result<T, String>) -> Resul
         match open() {
             Ok(v) => return Ok(v),
             Err(e) => {
-                if rt::stop_requested() {
+                if signals::stop_requested() {
                     return Err(format!("stopped while waiting for {what}: {e}"));
                 }
                 if !told {
@@ -32,7 +32,7 @@ fn wait_for<T>(what: &str, mut open: impl FnMut() -> Result<T, String>) -> Resul
     }
 }
 
-pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
+pub fn serve(cfg: &Config, spec: &JointSpec, slow: Option<SlowReply>) -> Result<(), String> {
     let names = ServiceNames::from_config(cfg);
     let leg = &cfg.legs[spec.leg].name;
     let node = services::node(&names.joint_node(&spec.name))?;
@@ -92,7 +92,7 @@ pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
         "joint-emulator {}: ready (leg {leg}, slot {}, bus index {})",
         spec.name, spec.in_leg, spec.bus_index
     );
-    while !rt::stop_requested() {
+    while !signals::stop_requested() {
         let now = wait::monotonic_ns();
         let timeout = joint
             .drive
@@ -112,6 +112,19 @@ pub fn serve(cfg: &Config, spec: &JointSpec) -> Result<(), String> {
             }
             if let Some((phys, mut reply)) = joint.on_frame(&f, arrived) {
                 let _ = phys_pub.send_copy(phys);
+                // Injected slow reply: the physics state (simulation channel) goes out on time,
+                // only the bus reply is late, as with a drive whose answer misses the frame.
+                if let Some(s) = slow
+                    && s.covers(f.header.cycle)
+                {
+                    let base = if f.header.clock == rtmaster_shared::bus::ClockMode::Lockstep as u8
+                    {
+                        arrived
+                    } else {
+                        f.header.sync_time_ns
+                    };
+                    wait::sleep_until(base + s.delay_ns);
+                }
                 reply.reply_tx_ns = wait::monotonic_ns();
                 let _ = replies.send_copy(reply);
                 if f.header.clock == rtmaster_shared::bus::ClockMode::Lockstep as u8 {

@@ -9,7 +9,7 @@ mod bus_io;
 mod drive;
 mod joint;
 mod replica;
-mod rt;
+mod signals;
 
 use clap::Parser;
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
@@ -32,6 +32,42 @@ pub struct Args {
     /// Service prefix (overrides bus.service_prefix).
     #[arg(long)]
     prefix: Option<String>,
+    /// Fault injection: `CYCLE:COUNT:DELAY_US` delays the replies to frames CYCLE..CYCLE+COUNT−1
+    /// (bus cycle numbers, as in the frame) until DELAY_US after the frame's sync time, so the
+    /// master sees them late (use more than one period). See docs/performance.md.
+    #[arg(long, value_name = "CYCLE:COUNT:DELAY_US", hide = true, value_parser = SlowReply::parse)]
+    inject_slow_reply: Option<SlowReply>,
+}
+
+/// `--inject-slow-reply`: which frames get a late reply, and how late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SlowReply {
+    pub first_cycle: u64,
+    pub count: u64,
+    pub delay_ns: u64,
+}
+
+impl SlowReply {
+    fn parse(s: &str) -> Result<SlowReply, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let [c, n, d] = parts[..] else {
+            return Err(format!("{s:?}: expected CYCLE:COUNT:DELAY_US"));
+        };
+        let num = |what: &str, v: &str| {
+            v.parse::<u64>()
+                .map_err(|_| format!("{s:?}: {what} {v:?} is not a whole number"))
+        };
+        Ok(SlowReply {
+            first_cycle: num("CYCLE", c)?,
+            count: num("COUNT", n)?,
+            delay_ns: num("DELAY_US", d)?.saturating_mul(1000),
+        })
+    }
+
+    /// True if the reply to frame `cycle` is to be delayed.
+    pub fn covers(&self, cycle: u64) -> bool {
+        cycle >= self.first_cycle && cycle - self.first_cycle < self.count
+    }
 }
 
 /// Who this process is on the bus.
@@ -61,15 +97,19 @@ fn run(args: Args) -> Result<(), String> {
         in_leg,
         bus_index: leg * JOINTS_PER_LEG + in_leg,
     };
-    rt::install_signal_handlers();
-    let rt = &cfg.realtime;
-    for r in rt::setup(rt.emulator_priority, rt.emulator_cpu, rt.lock_memory) {
+    signals::install_signal_handlers();
+    // The whole emulator is one thread: its loop is the thread that asks for FIFO and pinning.
+    let report =
+        rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::emulator(&cfg.realtime));
+    for w in &report.warnings {
         eprintln!(
-            "joint-emulator {}: warning: real-time setting refused, carrying on: {r}",
+            "joint-emulator {}: warning: real-time setting refused, carrying on: {w}",
             spec.name
         );
     }
-    bus_io::serve(&cfg, &spec)
+    // One line `launch` collects (prefix `rt: `) for its summary and `rtmaster status`.
+    eprintln!("joint-emulator {}: rt: {report}", spec.name);
+    bus_io::serve(&cfg, &spec, args.inject_slow_reply)
 }
 
 fn main() -> ExitCode {

@@ -1,30 +1,68 @@
 //! The emulator child processes: started after the bus exists, reaped, stopped on exit.
+//! Their stderr is passed through line by line; the `rt: ` line each prints after its real-time
+//! setup is kept on the board for the summary and `rtmaster status`.
 
+use crate::master::board::Board;
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-#[derive(Default)]
+/// What an emulator prints before its `RtReport` line.
+const RT_MARK: &str = ": rt: ";
+
 pub struct Children {
     procs: Vec<(String, Child)>,
+    board: Arc<Board>,
 }
 
 impl Children {
+    pub fn new(board: Arc<Board>) -> Children {
+        Children {
+            procs: Vec::new(),
+            board,
+        }
+    }
+
+    /// Start the emulator for `joint` (bus index `index`) with `extra` arguments.
     pub fn spawn(
         &mut self,
         exe: &PathBuf,
         joint: &str,
+        index: usize,
         config: Option<&Path>,
         prefix: &str,
+        extra: &[String],
     ) -> Result<(), String> {
         let mut cmd = Command::new(exe);
         cmd.arg("--joint").arg(joint).arg("--prefix").arg(prefix);
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }
-        let child = cmd
+        cmd.args(extra).stderr(Stdio::piped());
+        let mut child = cmd
             .spawn()
             .map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;
+        if let Some(err) = child.stderr.take() {
+            let board = self.board.clone();
+            // A normal thread per child (never the RT one); it ends when the child's stderr closes.
+            let _ = std::thread::Builder::new()
+                .name(format!("emu-err-{index}"))
+                .spawn(move || {
+                    for line in BufReader::new(err).lines() {
+                        let Ok(line) = line else { break };
+                        if let Some(pos) = line.find(RT_MARK) {
+                            let mut v = board.emulator_rt.lock().unwrap_or_else(|p| p.into_inner());
+                            if v.len() <= index {
+                                v.resize(index + 1, String::new());
+                            }
+                            v[index] = line[pos + RT_MARK.len()..].to_string();
+                        }
+                        let _ = writeln!(std::io::stderr(), "{line}");
+                    }
+                });
+        }
         self.procs.push((joint.to_string(), child));
         Ok(())
     }

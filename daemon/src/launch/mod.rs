@@ -3,7 +3,7 @@
 
 mod children;
 
-use crate::master::{self, ClockArg, ControllerArg, ScenarioArg};
+use crate::master::{self, ClockArg, ControllerArg, InjectArgs, ScenarioArg};
 use children::Children;
 use rtmaster_shared::bus::ServiceNames;
 use std::io::{IsTerminal, Write};
@@ -36,6 +36,42 @@ pub struct Args {
     /// The joint-emulator binary (default: next to this executable).
     #[arg(long, value_name = "FILE")]
     pub emulator: Option<PathBuf>,
+    #[command(flatten)]
+    pub inject: InjectArgs,
+    /// `JOINT_NAME:CYCLE:COUNT:DELAY_US`: passed to that joint's emulator as
+    /// `--inject-slow-reply CYCLE:COUNT:DELAY_US` (repeatable; docs/performance.md).
+    #[arg(long, value_name = "JOINT_NAME:CYCLE:COUNT:DELAY_US", hide = true)]
+    pub inject_slow_reply: Vec<String>,
+}
+
+/// `--inject-slow-reply` of `launch`: (joint, the emulator's argument), checked against the
+/// configuration so a typo fails at once rather than injecting nothing.
+fn slow_replies(
+    given: &[String],
+    joints: &[String],
+) -> Result<std::collections::HashMap<String, String>, String> {
+    let mut out = std::collections::HashMap::new();
+    for g in given {
+        let Some((joint, rest)) = g.split_once(':') else {
+            return Err(format!(
+                "--inject-slow-reply {g:?}: expected JOINT_NAME:CYCLE:COUNT:DELAY_US"
+            ));
+        };
+        if !joints.iter().any(|j| j == joint) {
+            return Err(format!(
+                "--inject-slow-reply {g:?}: no joint {joint:?} (known: {})",
+                joints.join(", ")
+            ));
+        }
+        let parts: Vec<&str> = rest.split(':').collect();
+        if parts.len() != 3 || parts.iter().any(|p| p.parse::<u64>().is_err()) {
+            return Err(format!(
+                "--inject-slow-reply {g:?}: expected JOINT_NAME:CYCLE:COUNT:DELAY_US (whole numbers)"
+            ));
+        }
+        out.insert(joint.to_string(), rest.to_string());
+    }
+    Ok(out)
 }
 
 fn emulator_path(given: Option<PathBuf>) -> Result<PathBuf, String> {
@@ -65,22 +101,31 @@ pub fn main(args: Args) -> Result<(), String> {
         prefix: args.prefix.clone(),
         log_dir: args.log_dir.clone(),
         csv: args.csv.clone(),
+        inject: args.inject.clone(),
     };
     let (cfg, kind, clock) = run_args.configure()?;
+    let inject = args.inject.resolve(&cfg)?;
     let emulator = emulator_path(args.emulator)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
     let total = cfg.cycle_count();
-    let running = master::start(cfg, kind, clock, args.csv)?;
+    let slow = slow_replies(&args.inject_slow_reply, &joints)?;
+    let running = master::start(cfg, kind, clock, args.csv, inject)?;
     let board = running.board.clone();
     let start = Instant::now();
     while !board.bus_ready.load(Relaxed) && !running.is_finished() {
         std::thread::sleep(Duration::from_millis(2));
     }
-    let mut children = Children::default();
+    let mut children = Children::new(board.clone());
     if !running.is_finished() {
-        for j in &joints {
-            if let Err(e) = children.spawn(&emulator, j, args.config.as_deref(), &prefix) {
+        for (index, j) in joints.iter().enumerate() {
+            let extra = slow
+                .get(j)
+                .map(|a| vec!["--inject-slow-reply".to_string(), a.clone()])
+                .unwrap_or_default();
+            if let Err(e) =
+                children.spawn(&emulator, j, index, args.config.as_deref(), &prefix, &extra)
+            {
                 board.stop.store(true, Relaxed);
                 let _ = running.wait();
                 children.stop_all();
@@ -127,6 +172,16 @@ pub fn main(args: Args) -> Result<(), String> {
             clock.as_str()
         ))
     );
+    print!("{}", summary.render_events());
+    let emulator_rt = board
+        .emulator_rt
+        .lock()
+        .map(|v| v.clone())
+        .unwrap_or_default();
+    for (i, j) in joints.iter().enumerate() {
+        let line = emulator_rt.get(i).filter(|l| !l.is_empty());
+        println!("rt {j}: {}", line.map_or("not reported", String::as_str));
+    }
     println!("log: {}", summary.log_path);
     match (summary.completed, summary.error) {
         (true, _) => Ok(()),

@@ -1,9 +1,12 @@
 //! What the RT thread tells the other threads, through atomics only (no lock on the RT side):
 //! counters, histograms, per-joint states, and the supervisor's identity checks.
 
+use crate::sdnotify::Heartbeat;
 use rtmaster_shared::config::MAX_JOINTS;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU32, AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::{
+    AtomicBool, AtomicI32, AtomicU8, AtomicU16, AtomicU32, AtomicU64, Ordering::Relaxed,
+};
+use std::sync::{Arc, Mutex};
 
 /// Fixed 1 µs buckets up to `BUCKETS` µs, one overflow bucket; the exact maximum kept aside.
 pub const BUCKETS: usize = 5000;
@@ -115,6 +118,49 @@ pub struct Board {
     pub joints: [JointBoard; MAX_JOINTS],
     /// Written by the supervisor only (never touched by the RT thread).
     pub identity_errors: Mutex<Vec<String>>,
+    /// The cycle the control phase started at, plus one (0: not yet). Stored by the RT thread
+    /// before it pushes that cycle's record, so the log side numbers control cycles like the loop.
+    pub control_start: AtomicU64,
+    /// The RT loop's sign of life for the systemd watchdog: one relaxed store per cycle.
+    pub heartbeat: Arc<Heartbeat>,
+    /// Kernel thread id of the RT thread (0 until it runs), so the supervisor can read the RT
+    /// thread's fault counters from /proc without the loop making a syscall.
+    pub rt_tid: AtomicI32,
+    /// The RT thread's page-fault counters when the steady state began (read once, at the cycle
+    /// the allocation probe is armed); `rt_faults_armed` says they are valid.
+    pub rt_faults_armed: AtomicBool,
+    pub rt_faults_base_minor: AtomicU64,
+    pub rt_faults_base_major: AtomicU64,
+    /// Each emulator's `RtReport` line, by bus index, as `launch` collected it (written by launch's
+    /// reader threads, read by the supervisor; never by the RT thread).
+    pub emulator_rt: Mutex<Vec<String>>,
+}
+
+/// Page faults of the RT thread since the steady state began, read from another thread through
+/// `/proc/self/task/<tid>/stat` (the same kernel counters `getrusage(RUSAGE_THREAD)` reports).
+/// `None` before the steady state or if the file is unreadable.
+pub fn steady_state_faults(board: &Board) -> Option<(u64, u64)> {
+    if !board.rt_faults_armed.load(Relaxed) {
+        return None;
+    }
+    let (minor, major) = thread_faults(board.rt_tid.load(Relaxed))?;
+    Some((
+        minor.saturating_sub(board.rt_faults_base_minor.load(Relaxed)),
+        major.saturating_sub(board.rt_faults_base_major.load(Relaxed)),
+    ))
+}
+
+/// (minflt, majflt) of thread `tid` of this process.
+fn thread_faults(tid: i32) -> Option<(u64, u64)> {
+    if tid <= 0 {
+        return None;
+    }
+    let stat = std::fs::read_to_string(format!("/proc/self/task/{tid}/stat")).ok()?;
+    // The command name may hold spaces and parentheses: fields are counted after the last ')'.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // After ')': state(3) ppid pgrp session tty_nr tpgid flags minflt(10) cminflt majflt(12).
+    Some((f.get(7)?.parse().ok()?, f.get(9)?.parse().ok()?))
 }
 
 impl Board {
@@ -126,6 +172,21 @@ impl Board {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn own_thread_faults_match_getrusage() {
+        // SAFETY: gettid has no preconditions.
+        let tid = unsafe { libc::gettid() };
+        let before = rtmaster_shared::rt::page_faults();
+        let (minor, major) = thread_faults(tid).expect("readable");
+        let after = rtmaster_shared::rt::page_faults();
+        assert!(
+            minor >= before.minor && minor <= after.minor + 1,
+            "{minor} vs {before:?}..{after:?}"
+        );
+        assert!(major >= before.major && major <= after.major);
+        assert_eq!(thread_faults(0), None);
+    }
 
     #[test]
     fn quantiles_from_the_histogram() {

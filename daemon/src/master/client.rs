@@ -89,6 +89,11 @@ pub fn render(r: &StatusReply) -> String {
         us(r.round_trip_max_ns)
     );
     s += &format!("log: {}\n", read_fixed_str(&r.log_path));
+    s += &format!("rt: {}\n", read_fixed_str(&r.rt_settings));
+    s += &format!(
+        "RT thread page faults in the steady-state loop: {} minor, {} major\n",
+        r.rt_page_faults_minor, r.rt_page_faults_major
+    );
     s += &format!(
         "{:<16} {:<12} {:<24} {:>6} {:>6} {:>6} {:>8} {:>6} {:>6} {:>8}\n",
         "joint", "AL", "CiA 402", "ALcode", "error", "miss", "missTot", "lost", "recov", "rejected"
@@ -118,6 +123,12 @@ pub fn render(r: &StatusReply) -> String {
             if j.lost != 0 { "  LOST" } else { "" }
         );
     }
+    for j in &r.joints[..r.joint_count as usize] {
+        let rt = read_fixed_str(&j.rt_settings);
+        if !rt.is_empty() {
+            s += &format!("rt {}: {rt}\n", read_fixed_str(&j.name));
+        }
+    }
     s
 }
 
@@ -129,13 +140,18 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
     )?;
     if args.raw {
         println!(
-            "pid={} phase={} cycle={} wkc_complete={} missed={}",
+            "pid={} phase={} cycle={} wkc_complete={} wkc_incomplete={} wkc_zero={} missed={} page_faults_minor={} page_faults_major={}",
             r.pid,
             r.phase_str(),
             r.cycle,
             r.wkc_complete,
-            r.missed_deadlines
+            r.wkc_incomplete,
+            r.wkc_zero,
+            r.missed_deadlines,
+            r.rt_page_faults_minor,
+            r.rt_page_faults_major
         );
+        println!("rt={}", read_fixed_str(&r.rt_settings));
         for j in &r.joints[..r.joint_count as usize] {
             println!(
                 "joint={} al=0x{:02X} cia={} lost={} lost_events={} recoveries={} misses={}",
@@ -146,6 +162,13 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
                 j.lost_events,
                 j.recoveries,
                 j.misses_total
+            );
+        }
+        for j in &r.joints[..r.joint_count as usize] {
+            println!(
+                "joint_rt={} {}",
+                read_fixed_str(&j.name),
+                read_fixed_str(&j.rt_settings)
             );
         }
     } else {

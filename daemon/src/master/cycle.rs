@@ -20,10 +20,11 @@ use rtmaster_shared::bus::{
 use rtmaster_shared::config::{
     Config, ControllerKind, JOINTS_PER_LEG, LostJointReaction, MAX_JOINTS,
 };
-use rtmaster_shared::control::ControllerBank;
+use rtmaster_shared::control::{ControllerBank, ControllerFault};
 use rtmaster_shared::record::{
     CycleRecord, EventKind, EventLevel, EventRecord, NO_JOINT, WkcVerdict,
 };
+use rtmaster_shared::rt::{PageFaults, page_faults};
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Cycles of INIT requests at the start of a session (clears what a previous master left).
@@ -40,6 +41,22 @@ pub struct RunParams {
     pub kind: ControllerKind,
     pub clock: ClockMode,
     pub master_id: u64,
+    /// CLOCK_MONOTONIC of the run's start as the log's metadata states it: realtime records'
+    /// `scheduled_ns` count from here, so `start_wall_ns + scheduled_ns` is the deadline's wall time.
+    pub start_mono_ns: u64,
+    pub inject: Injections,
+}
+
+/// Fault injection (`--inject-stall`, `--inject-nan`), each fired once, at the first control
+/// cycle at or after the one given (a spontaneous skip must not make it miss its cycle).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Injections {
+    /// (control cycle, ns): after that cycle's wake-up the loop sleeps this long, as a late
+    /// wake-up would (one `clock_nanosleep`, no allocation).
+    pub stall: Option<(u64, u64)>,
+    /// (control cycle, joint index): the controller's torque for the joint becomes NaN before
+    /// the master's output check.
+    pub nan: Option<(u64, usize)>,
 }
 
 #[derive(Debug, Default)]
@@ -52,6 +69,10 @@ pub struct RtOutcome {
     pub armed_cycles: u64,
     pub wall_ns: u64,
     pub control_wall_ns: u64,
+    /// RT thread page faults from the arming cycle to the end of the loop (the steady state).
+    pub faults_steady: PageFaults,
+    /// RT thread page faults over the whole loop, start-up and shutdown cycles included.
+    pub faults_loop: PageFaults,
 }
 
 fn event(
@@ -145,18 +166,40 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut armed_at: Option<u64> = None;
     let mut control_started_ns = 0u64;
     let mut log_drops = 0u64;
+    let mut stall = p.inject.stall;
+    let mut nan = p.inject.nan;
+    let mut faults_armed = PageFaults::default();
 
     ports.update_connections();
     let started_ns = wait::monotonic_ns();
     let t0 = started_ns + 2 * period;
+    // Realtime records count from the start instant in the log's metadata (t0 is a little later).
+    let sched_offset = t0.saturating_sub(p.start_mono_ns);
+    let scheduled = |k: u64| {
+        if lockstep {
+            k * period
+        } else {
+            sched_offset + k * period
+        }
+    };
+    let faults_loop_start = page_faults();
     let mut k: u64 = 0;
     loop {
         // ---- wait for t_k
         let deadline = t0 + k * period;
+        if !lockstep {
+            wait::sleep_until(deadline);
+        }
+        if let Some((at, ns)) = stall
+            && k0.is_some_and(|s| k - s >= at)
+        {
+            // Injected stall: as if the wake-up had come `ns` late (one clock_nanosleep).
+            stall = None;
+            wait::sleep_until(wait::monotonic_ns() + ns);
+        }
         let (wake, late_ns) = if lockstep {
             (wait::monotonic_ns(), 0i64)
         } else {
-            wait::sleep_until(deadline);
             let mut wake = wait::monotonic_ns();
             let mut late = wake.saturating_sub(deadline);
             if late >= period {
@@ -167,7 +210,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 board.missed_deadlines.store(missed_total, Relaxed);
                 let _ = sink.push_event(&event(
                     k,
-                    k * period,
+                    scheduled(k),
                     EventLevel::Warn,
                     EventKind::DeadlineMissed,
                     NO_JOINT,
@@ -254,7 +297,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                         jb.recoveries.fetch_add(1, Relaxed);
                         let _ = sink.push_event(&event(
                             k,
-                            k * period,
+                            scheduled(k),
                             EventLevel::Info,
                             EventKind::JointRecovered,
                             j as u8,
@@ -269,7 +312,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                     jb.identity.store(identity::UNKNOWN, Relaxed);
                     let _ = sink.push_event(&event(
                         k,
-                        k * period,
+                        scheduled(k),
                         EventLevel::Error,
                         EventKind::JointLost,
                         j as u8,
@@ -283,7 +326,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                         quick_stop = true;
                         let _ = sink.push_event(&event(
                             k,
-                            k * period,
+                            scheduled(k),
                             EventLevel::Warn,
                             EventKind::QuickStop,
                             j as u8,
@@ -315,7 +358,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 id.store(identity::REQUESTED, Relaxed);
             }
         }
-        if stop_at.is_none() && (board.stop_requested() || super::rt::signalled()) {
+        if stop_at.is_none() && (board.stop_requested() || super::signals::signalled()) {
             stop_at = Some(k + SHUTDOWN_CYCLES);
             board.phase.store(phase::STOPPING, Relaxed);
         }
@@ -342,11 +385,12 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             wants[..n].fill(Want::Init);
         } else if (0..n).all(|j| tracks[j].ready()) {
             k0 = Some(k);
+            board.control_start.store(k + 1, Relaxed);
             control_started_ns = wake;
             board.phase.store(phase::RUNNING, Relaxed);
             let _ = sink.push_event(&event(
                 k,
-                k * period,
+                scheduled(k),
                 EventLevel::Info,
                 EventKind::RunStarted,
                 NO_JOINT,
@@ -382,16 +426,39 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                     bank.reset_joint(j, counts[j]);
                 }
             }
-            if let Err(f) = bank.step_fresh(
-                kc,
-                &counts[..n],
-                Some(&fresh[..n]),
-                &mut torque[..n],
-                &mut record.joints[..n],
-            ) {
+            let mut fault = bank
+                .step_fresh(
+                    kc,
+                    &counts[..n],
+                    Some(&fresh[..n]),
+                    &mut torque[..n],
+                    &mut record.joints[..n],
+                )
+                .err();
+            if let Some((at, j)) = nan
+                && kc >= at
+            {
+                nan = None;
+                if j < n {
+                    torque[j] = f64::NAN;
+                    record.joints[j].torque_cmd_nm = f64::NAN;
+                }
+            }
+            // The last gate before the bus: a non-finite torque never leaves the master (an `as`
+            // cast would silently turn NaN into 0 increments).
+            if fault.is_none()
+                && let Some(j) = (0..n).find(|&j| !torque[j].is_finite())
+            {
+                fault = Some(ControllerFault {
+                    joint: j,
+                    value: torque[j],
+                    what: "torque_nm",
+                });
+            }
+            if let Some(f) = fault {
                 let _ = sink.push_event(&event(
                     k,
-                    k * period,
+                    scheduled(k),
                     EventLevel::Error,
                     EventKind::ControllerFault,
                     f.joint as u8,
@@ -412,7 +479,16 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 in_control[j] = torque_on[j];
             }
             board.control_cycle.store(kc, Relaxed);
-            if kc == WARMUP_CYCLES && armed_at.is_none() {
+            if kc >= WARMUP_CYCLES && armed_at.is_none() {
+                // Once per run, not per cycle: the fault counters' baseline for the steady state.
+                faults_armed = page_faults();
+                board
+                    .rt_faults_base_minor
+                    .store(faults_armed.minor, Relaxed);
+                board
+                    .rt_faults_base_major
+                    .store(faults_armed.major, Relaxed);
+                board.rt_faults_armed.store(true, Relaxed);
                 alloc_probe::arm();
                 armed_at = Some(k);
             }
@@ -424,7 +500,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 board.phase.store(phase::STOPPING, Relaxed);
                 let _ = sink.push_event(&event(
                     k,
-                    k * period,
+                    scheduled(k),
                     EventLevel::Info,
                     EventKind::RunFinished,
                     NO_JOINT,
@@ -479,7 +555,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
 
         // ---- 4. record (never waits)
         record.cycle = k;
-        record.scheduled_ns = k * period;
+        record.scheduled_ns = scheduled(k);
         record.wake_latency_ns = late_ns;
         record.compute_ns = compute_ns.min(u32::MAX as u64) as u32;
         record.round_trip_ns = rtt_ns.min(u32::MAX as u64) as u32;
@@ -521,6 +597,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             board.log_drops.store(log_drops, Relaxed);
         }
         board.cycle.store(k, Relaxed);
+        board.heartbeat.beat(k);
 
         if stop_at.is_some_and(|s| k >= s) {
             break;
@@ -530,6 +607,11 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     if let Some(a) = armed_at {
         out.alloc = alloc_probe::disarm();
         out.armed_cycles = k - a;
+    }
+    let faults_end = page_faults();
+    out.faults_loop = faults_end - faults_loop_start;
+    if armed_at.is_some() {
+        out.faults_steady = faults_end - faults_armed;
     }
     out.cycles = k + 1;
     out.wall_ns = wait::monotonic_ns() - started_ns;

@@ -9,17 +9,19 @@ pub mod client;
 mod cycle;
 mod joints;
 mod ports;
-mod rt;
+mod signals;
 mod sink;
 mod supervisor;
 
 pub use client::{StatusArgs, status_main, stop_main};
 
 use board::Board;
+pub use cycle::Injections;
 use rtmaster_shared::bus::{ClockMode, ServiceNames};
 use rtmaster_shared::config::{Config, ControllerKind, ScenarioName};
 use rtmaster_shared::metrics::TrackingTable;
 use rtmaster_shared::record::{EventKind, EventRecord};
+use rtmaster_shared::rt::{PageFaults, RtRequest};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
@@ -68,6 +70,88 @@ pub struct Args {
     /// Write the control cycles' trace in the format of `rtmaster sim --csv`.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    #[command(flatten)]
+    pub inject: InjectArgs,
+}
+
+/// Fault injection for tests and demonstrations (hidden from `--help`; docs/performance.md).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct InjectArgs {
+    /// `CYCLE:PERIODS`: at control cycle CYCLE the RT loop sleeps PERIODS (e.g. 5.5) periods after
+    /// its wake-up, as if it had woken that late.
+    #[arg(long, value_name = "CYCLE:PERIODS", hide = true, value_parser = parse_stall)]
+    pub inject_stall: Option<StallArg>,
+    /// `CYCLE:JOINT`: at control cycle CYCLE the torque for joint index JOINT (bus order) becomes
+    /// NaN before the master's output check.
+    #[arg(long, value_name = "CYCLE:JOINT", hide = true, value_parser = parse_nan)]
+    pub inject_nan: Option<NanArg>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StallArg {
+    pub cycle: u64,
+    pub periods: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NanArg {
+    pub cycle: u64,
+    pub joint: usize,
+}
+
+fn split2(s: &str, form: &str) -> Result<(String, String), String> {
+    match s.split_once(':') {
+        Some((a, b)) if !b.contains(':') => Ok((a.to_string(), b.to_string())),
+        _ => Err(format!("{s:?}: expected {form}")),
+    }
+}
+
+fn parse_stall(s: &str) -> Result<StallArg, String> {
+    let (c, p) = split2(s, "CYCLE:PERIODS")?;
+    let cycle = c
+        .parse()
+        .map_err(|_| format!("{s:?}: CYCLE {c:?} is not a whole number"))?;
+    let periods: f64 = p
+        .parse()
+        .map_err(|_| format!("{s:?}: PERIODS {p:?} is not a number"))?;
+    if !(periods > 0.0 && periods.is_finite()) {
+        return Err(format!("{s:?}: PERIODS must be positive"));
+    }
+    Ok(StallArg { cycle, periods })
+}
+
+fn parse_nan(s: &str) -> Result<NanArg, String> {
+    let (c, j) = split2(s, "CYCLE:JOINT")?;
+    Ok(NanArg {
+        cycle: c
+            .parse()
+            .map_err(|_| format!("{s:?}: CYCLE {c:?} is not a whole number"))?,
+        joint: j
+            .parse()
+            .map_err(|_| format!("{s:?}: JOINT {j:?} is not a joint index"))?,
+    })
+}
+
+impl InjectArgs {
+    /// In the loop's units (stall in ns of the configured period); a joint index beyond the
+    /// configuration is refused here rather than ignored in the loop.
+    pub fn resolve(&self, cfg: &Config) -> Result<Injections, String> {
+        if let Some(n) = self.inject_nan
+            && n.joint >= cfg.joint_count()
+        {
+            return Err(format!(
+                "--inject-nan: joint index {} beyond the {} configured joints",
+                n.joint,
+                cfg.joint_count()
+            ));
+        }
+        Ok(Injections {
+            stall: self
+                .inject_stall
+                .map(|s| (s.cycle, (s.periods * cfg.cycle.period_ns as f64) as u64)),
+            nan: self.inject_nan.map(|n| (n.cycle, n.joint)),
+        })
+    }
 }
 
 impl Args {
@@ -132,6 +216,11 @@ pub struct RunSummary {
     pub table: TrackingTable,
     pub events: Vec<EventRecord>,
     pub log_path: String,
+    /// The RT thread's `RtReport` line.
+    pub rt_settings: String,
+    /// RT thread page faults in the steady-state loop / over the whole loop.
+    pub faults_steady: PageFaults,
+    pub faults_loop: PageFaults,
 }
 
 impl RunSummary {
@@ -188,12 +277,41 @@ impl RunSummary {
             self.armed_cycles, self.alloc_system_calls, self.alloc_stash_hits
         );
         s += &format!(
-            "events: {} joint lost, {} recovered, {} quick stops, {} deadline-miss reports\n",
+            "page faults of the RT thread: {} minor / {} major in the steady-state loop, {} / {} over the whole loop\n",
+            self.faults_steady.minor,
+            self.faults_steady.major,
+            self.faults_loop.minor,
+            self.faults_loop.major
+        );
+        s += &format!(
+            "events: {} joint lost, {} recovered, {} quick stops, {} deadline-miss reports, {} controller faults\n",
             self.count(EventKind::JointLost),
             self.count(EventKind::JointRecovered),
             self.count(EventKind::QuickStop),
-            self.count(EventKind::DeadlineMissed)
+            self.count(EventKind::DeadlineMissed),
+            self.count(EventKind::ControllerFault)
         );
+        s += &format!("rt: {}\n", self.rt_settings);
+        s
+    }
+
+    /// The warning and error events, one line each (what a test or an operator greps for).
+    pub fn render_events(&self) -> String {
+        let mut s = String::new();
+        for e in &self.events {
+            if (e.level as u8) < rtmaster_shared::record::EventLevel::Warn as u8 {
+                continue;
+            }
+            let joint = if e.joint == rtmaster_shared::record::NO_JOINT {
+                "-".to_string()
+            } else {
+                e.joint.to_string()
+            };
+            s += &format!(
+                "event: cycle={} kind={:?} joint={joint} value={} value2={}\n",
+                e.cycle, e.kind, e.value, e.value2
+            );
+        }
         s
     }
 }
@@ -201,12 +319,15 @@ impl RunSummary {
 /// Hooks `launch` uses to watch an in-process daemon.
 pub struct Running {
     pub board: Arc<Board>,
-    thread: std::thread::JoinHandle<RunSummary>,
+    thread: std::thread::JoinHandle<Option<RunSummary>>,
 }
 
 impl Running {
     pub fn wait(self) -> RunSummary {
-        self.thread.join().expect("daemon thread panicked")
+        self.thread
+            .join()
+            .expect("daemon thread panicked")
+            .expect("a started daemon runs its loop")
     }
     pub fn is_finished(&self) -> bool {
         self.thread.is_finished()
@@ -220,46 +341,86 @@ fn master_id() -> u64 {
     (t.rotate_left(17) ^ pid.wrapping_mul(0x9E37_79B9_7F4A_7C15)) | 1
 }
 
+/// `run-YYYYMMDD-HHMMSS-<pid>` in UTC: sortable, and unique per process.
+fn session_name() -> String {
+    let secs = crate::logger::wall_clock_ns() / 1_000_000_000;
+    // SAFETY: gmtime_r writes one tm we own.
+    let tm = unsafe {
+        let t = secs as libc::time_t;
+        let mut tm: libc::tm = std::mem::zeroed();
+        libc::gmtime_r(&t, &mut tm);
+        tm
+    };
+    format!(
+        "run-{:04}{:02}{:02}-{:02}{:02}{:02}-{}",
+        tm.tm_year + 1900,
+        tm.tm_mon + 1,
+        tm.tm_mday,
+        tm.tm_hour,
+        tm.tm_min,
+        tm.tm_sec,
+        std::process::id()
+    )
+}
+
+/// What the caller hands the RT thread once the log and the supervisor are up.
+struct Go {
+    sink: sink::Sink,
+    drain: sink::Drain,
+    sup: supervisor::Supervisor,
+    start_mono_ns: u64,
+}
+
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
+///
+/// Order: the RT thread first applies its real-time settings and reports what is in force (the
+/// log's metadata records that line); then the supervisor (which refuses a second daemon before
+/// anything is written), then the logger; then the RT thread creates the bus and runs.
 pub fn start(
     cfg: Config,
     kind: ControllerKind,
     clock: ClockMode,
     csv: Option<PathBuf>,
+    inject: Injections,
 ) -> Result<Running, String> {
-    rt::install_signal_handlers();
+    signals::install_signal_handlers();
     let board = Arc::new(Board::default());
     let id = master_id();
     board.master_id.store(id, Relaxed);
-    let log_path = if cfg.log.enabled {
-        format!("{} (MCAP logger not wired yet)", cfg.log.dir)
-    } else {
-        "disabled".into()
-    };
-    let info = supervisor::RunInfo {
-        clock: clock as u8,
-        controller: kind as u8,
-        period_ns: cfg.cycle.period_ns,
-        log_path: log_path.clone(),
-    };
-    let sup = supervisor::start(&cfg, board.clone(), info)?;
-    let (mut sink, drain) = sink::start(&cfg, kind, board.clone(), csv, cfg.cycle_count());
+    let (report_tx, report_rx) = std::sync::mpsc::channel::<String>();
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<Go>();
     let b = board.clone();
+    let rt_cfg = cfg.clone();
     let thread = std::thread::Builder::new()
         .name("rtmaster-rt".into())
         .spawn(move || {
-            let rtc = &cfg.realtime;
-            let refused = rt::setup_thread(rtc.master_priority, rtc.master_cpu, rtc.lock_memory);
-            for r in &refused {
-                eprintln!("rtmaster: warning: real-time setting refused, carrying on: {r}");
+            let cfg = rt_cfg;
+            let report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
+            for w in &report.warnings {
+                eprintln!("rtmaster: warning: real-time setting refused, carrying on: {w}");
             }
+            // SAFETY: gettid has no preconditions.
+            b.rt_tid.store(unsafe { libc::gettid() }, Relaxed);
+            let rt_settings = report.to_string();
+            let _ = report_tx.send(rt_settings.clone());
+            // The caller gave up (second daemon, log folder unwritable): nothing to run.
+            let go = go_rx.recv().ok()?;
+            let Go {
+                mut sink,
+                drain,
+                sup,
+                start_mono_ns,
+            } = go;
             let params = cycle::RunParams {
                 cfg: cfg.clone(),
                 kind,
                 clock,
                 master_id: id,
+                start_mono_ns,
+                inject,
             };
             let mut out = cycle::run(&params, &b, &mut sink);
+            drop(sink);
             b.phase.store(board::phase::FINISHED, Relaxed);
             let drained = drain.finish();
             sup.join();
@@ -272,6 +433,9 @@ pub fn start(
             if let Some(e) = drained.trace_error {
                 out.error.get_or_insert(format!("trace: {e}"));
             }
+            if let Some(e) = drained.log_error {
+                out.error.get_or_insert(format!("log: {e}"));
+            }
             let q = |h: &board::Histogram| {
                 [
                     h.quantile_ns(0.5),
@@ -280,7 +444,19 @@ pub fn start(
                     h.max_ns(),
                 ]
             };
-            RunSummary {
+            let log_path = if cfg.log.enabled {
+                let dir = std::path::Path::new(&cfg.log.dir);
+                drained
+                    .files
+                    .first()
+                    .and_then(|f| f.parent())
+                    .unwrap_or(dir)
+                    .display()
+                    .to_string()
+            } else {
+                "disabled".into()
+            };
+            Some(RunSummary {
                 completed: out.completed && out.error.is_none(),
                 error: out.error,
                 kind,
@@ -310,16 +486,71 @@ pub fn start(
                 table: drained.table,
                 events: drained.events,
                 log_path,
-            }
+                rt_settings,
+                faults_steady: out.faults_steady,
+                faults_loop: out.faults_loop,
+            })
         })
         .map_err(|e| format!("spawn RT thread: {e}"))?;
+    // On any error below, dropping `go_tx` ends the RT thread before it touches the bus.
+    let rt_settings = report_rx
+        .recv()
+        .map_err(|_| "the RT thread died during set-up".to_string())?;
+    eprintln!("rtmaster: rt: {rt_settings}");
+    let log_dir_note = cfg.log.dir.clone();
+    let session = session_name();
+    let mut log_info =
+        crate::logger::RunInfo::from_config(&cfg, &session, clock.as_str(), &rt_settings);
+    log_info.controller = kind.as_str().to_string();
+    let start_mono_ns = log_info.start_mono_ns;
+    let predicted_log = if cfg.log.enabled {
+        std::path::Path::new(&log_dir_note)
+            .join(&session)
+            .display()
+            .to_string()
+    } else {
+        "disabled".into()
+    };
+    let info = supervisor::RunInfo {
+        clock: clock as u8,
+        controller: kind as u8,
+        period_ns: cfg.cycle.period_ns,
+        log_path: predicted_log,
+        rt_settings,
+        joint_count: cfg.joint_count(),
+    };
+    let sup = supervisor::start(&cfg, board.clone(), info)?;
+    let (sink, drain) = match sink::start(
+        &cfg,
+        kind,
+        clock == ClockMode::Lockstep,
+        board.clone(),
+        csv,
+        log_info,
+    ) {
+        Ok((sink, drain, _)) => (sink, drain),
+        Err(e) => {
+            board.phase.store(board::phase::FINISHED, Relaxed);
+            sup.join();
+            return Err(e);
+        }
+    };
+    go_tx
+        .send(Go {
+            sink,
+            drain,
+            sup,
+            start_mono_ns,
+        })
+        .map_err(|_| "the RT thread died during set-up".to_string())?;
     Ok(Running { board, thread })
 }
 
 pub fn main(args: Args) -> Result<(), String> {
     let (cfg, kind, clock) = args.configure()?;
+    let inject = args.inject.resolve(&cfg)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
-    let running = start(cfg, kind, clock, args.csv.clone())?;
+    let running = start(cfg, kind, clock, args.csv.clone(), inject)?;
     eprintln!(
         "rtmaster: daemon running on prefix {prefix:?} ({} clock, {})",
         clock.as_str(),
@@ -327,6 +558,8 @@ pub fn main(args: Args) -> Result<(), String> {
     );
     let s = running.wait();
     print!("{}", s.render_timing());
+    print!("{}", s.render_events());
+    println!("log: {}", s.log_path);
     match (s.completed, s.error) {
         (true, _) => Ok(()),
         (false, Some(e)) => Err(e),

@@ -1,17 +1,20 @@
 //! Where the RT thread's records go. The RT side only calls the non-blocking `push_*` of
-//! [`LogSink`]; until the MCAP logger (`crate::logger`) is wired in, records go to preallocated
-//! lock-free queues drained by a normal thread that writes the optional CSV trace (the format of
-//! `rtmaster sim --csv`, so the two can be compared byte for byte) and accumulates Table 1.
+//! [`LogSink`]. With `log.enabled` the records go to the MCAP logger (`crate::logger`), whose
+//! thread also runs our [`Observer`] on every record (Table 1, the optional CSV trace in the
+//! format of `rtmaster sim --csv`, the events for the summary); without it, to preallocated
+//! lock-free queues drained by a normal thread running the same observer.
 
 use super::board::Board;
+use crate::logger::{self, Hooks, LogProducer, LoggerHandle, RunInfo};
 use crossbeam::queue::ArrayQueue;
 use rtmaster_shared::config::{Config, ControllerKind};
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
-use rtmaster_shared::record::{CycleRecord, EventKind, EventRecord};
+use rtmaster_shared::record::{CycleRecord, EventRecord};
+use rtmaster_shared::rt::{RtRequest, apply};
 use std::io::Write;
-use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::Ordering::Relaxed;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering::{Acquire, Relaxed};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// The RT side's handle: push never blocks, never allocates; false = queue full (counted).
@@ -20,6 +23,31 @@ pub trait LogSink {
     fn push_event(&mut self, e: &EventRecord) -> bool;
 }
 
+/// The MCAP logger's producer. In lockstep (virtual time, no deadline) a full queue is waited
+/// out instead of dropping, so the log of a deterministic run is complete.
+pub struct McapSink {
+    producer: LogProducer,
+    wait_for_room: bool,
+}
+
+impl LogSink for McapSink {
+    fn push_cycle(&mut self, r: &CycleRecord) -> bool {
+        if self.wait_for_room {
+            self.producer.push_cycle_waiting(r)
+        } else {
+            self.producer.push_cycle(r)
+        }
+    }
+    fn push_event(&mut self, e: &EventRecord) -> bool {
+        if self.wait_for_room {
+            self.producer.push_event_waiting(e)
+        } else {
+            self.producer.push_event(e)
+        }
+    }
+}
+
+/// `log.enabled = false`: queues drained by [`Observer`] only.
 pub struct QueueSink {
     cycles: Arc<ArrayQueue<CycleRecord>>,
     events: Arc<ArrayQueue<EventRecord>>,
@@ -34,108 +62,263 @@ impl LogSink for QueueSink {
     }
 }
 
-/// What the drain learned by the end of the run.
+/// Either sink, chosen once before the loop (a plain enum: no dynamic allocation per push).
+pub enum Sink {
+    Mcap(McapSink),
+    Queue(QueueSink),
+}
+
+impl LogSink for Sink {
+    fn push_cycle(&mut self, r: &CycleRecord) -> bool {
+        match self {
+            Sink::Mcap(s) => s.push_cycle(r),
+            Sink::Queue(s) => s.push_cycle(r),
+        }
+    }
+    fn push_event(&mut self, e: &EventRecord) -> bool {
+        match self {
+            Sink::Mcap(s) => s.push_event(e),
+            Sink::Queue(s) => s.push_event(e),
+        }
+    }
+}
+
+/// What the log side learned by the end of the run.
 pub struct DrainResult {
     pub table: TrackingTable,
     pub events: Vec<EventRecord>,
     pub trace_error: Option<String>,
+    pub log_error: Option<String>,
+    /// The MCAP files written (empty without the logger).
+    pub files: Vec<PathBuf>,
 }
 
-pub struct Drain {
-    thread: std::thread::JoinHandle<DrainResult>,
+/// Runs on the log thread for every record, in push order per queue: Table 1 over the control
+/// cycles, the CSV trace, the events. The control phase starts at the cycle the RT thread stored
+/// in `board.control_start` before pushing that cycle's record (the queue orders the two), so
+/// the observer does not depend on how the logger interleaves the cycle and event queues.
+pub struct Observer {
+    board: Arc<Board>,
+    kind: ControllerKind,
+    period_s: f64,
+    total_control_cycles: u64,
+    acc: TrackingAccumulator,
+    names: Vec<String>,
+    events: Vec<EventRecord>,
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    trace_error: Option<String>,
 }
 
-impl Drain {
-    /// Waits until the RT thread has finished (board phase FINISHED) and the queues are empty.
-    pub fn finish(self) -> DrainResult {
-        self.thread.join().expect("log drain thread panicked")
+impl Observer {
+    fn new(
+        cfg: &Config,
+        kind: ControllerKind,
+        board: Arc<Board>,
+        csv: Option<PathBuf>,
+        total_control_cycles: u64,
+    ) -> Observer {
+        let names: Vec<String> = cfg.joint_names().map(String::from).collect();
+        let mut trace_error = None;
+        let mut w = csv.and_then(|p| match std::fs::File::create(&p) {
+            Ok(f) => Some(std::io::BufWriter::new(f)),
+            Err(e) => {
+                trace_error = Some(format!("{}: {e}", p.display()));
+                None
+            }
+        });
+        if let Some(w) = w.as_mut() {
+            let _ = write!(w, "controller,cycle,t_s");
+            for n in &names {
+                for col in ["q_des_rad", "q_rad", "e_rad", "torque_nm", "gain_kgm2", "s"] {
+                    let _ = write!(w, ",{n}.{col}");
+                }
+            }
+            let _ = writeln!(w);
+        }
+        Observer {
+            board,
+            kind,
+            period_s: cfg.period_s(),
+            total_control_cycles,
+            acc: TrackingAccumulator::new(cfg.period_s(), names.len()),
+            names,
+            events: Vec::new(),
+            csv: w,
+            trace_error,
+        }
+    }
+
+    fn on_event(&mut self, e: &EventRecord) {
+        self.events.push(*e);
+    }
+
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        // Only control cycles enter Table 1 and the trace (start-up cycles have no setpoint).
+        let k0 = match self.board.control_start.load(Acquire) {
+            0 => return,
+            s => s - 1,
+        };
+        if r.cycle < k0 {
+            return;
+        }
+        let kc = r.cycle - k0;
+        if kc >= self.total_control_cycles {
+            return;
+        }
+        self.acc.push(kc, r.joints());
+        if let Some(w) = self.csv.as_mut() {
+            let _ = write!(
+                w,
+                "{},{},{:.6}",
+                self.kind.as_str(),
+                kc,
+                kc as f64 * self.period_s
+            );
+            for j in r.joints() {
+                for v in [
+                    j.q_des_rad,
+                    j.q_meas_rad,
+                    j.error_rad,
+                    j.torque_cmd_nm,
+                    j.gain_kgm2,
+                    j.sliding,
+                ] {
+                    let _ = write!(w, ",{v:e}");
+                }
+            }
+            let _ = writeln!(w);
+        }
+    }
+
+    fn finish(self) -> (TrackingTable, Vec<EventRecord>, Option<String>) {
+        let Observer {
+            acc,
+            names,
+            events,
+            csv,
+            mut trace_error,
+            ..
+        } = self;
+        if let Some(mut w) = csv
+            && let Err(e) = w.flush()
+        {
+            trace_error = Some(e.to_string());
+        }
+        (acc.finish(&names), events, trace_error)
     }
 }
 
-/// Start the queues and their drain thread. `csv`: write the control cycles' trace there.
+pub enum Drain {
+    Mcap {
+        handle: LoggerHandle,
+        observer: Arc<Mutex<Option<Observer>>>,
+    },
+    Queue(std::thread::JoinHandle<DrainResult>),
+}
+
+impl Drain {
+    /// Call after the RT thread's last push (board phase FINISHED): drains, closes the log.
+    pub fn finish(self) -> DrainResult {
+        match self {
+            Drain::Queue(t) => t.join().expect("log drain thread panicked"),
+            Drain::Mcap { handle, observer } => {
+                let (files, log_error) = match handle.finish() {
+                    Ok(s) => (s.files, None),
+                    Err(e) => (Vec::new(), Some(e)),
+                };
+                let obs = observer
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .take()
+                    .expect("observer taken once");
+                let (table, events, trace_error) = obs.finish();
+                DrainResult {
+                    table,
+                    events,
+                    trace_error,
+                    log_error,
+                    files,
+                }
+            }
+        }
+    }
+}
+
+/// Start the log side. With `log.enabled`: the MCAP logger writing `<log_dir>/<info.session>/`
+/// (returned as the log path); otherwise the queue drain ("disabled").
 pub fn start(
     cfg: &Config,
     kind: ControllerKind,
+    lockstep: bool,
     board: Arc<Board>,
     csv: Option<PathBuf>,
-    total_control_cycles: u64,
-) -> (QueueSink, Drain) {
+    info: RunInfo,
+) -> Result<(Sink, Drain, String), String> {
+    let observer = Observer::new(cfg, kind, board.clone(), csv, cfg.cycle_count());
+    if cfg.log.enabled {
+        let dir = Path::new(&cfg.log.dir);
+        let session_dir = dir.join(&info.session);
+        let observer = Arc::new(Mutex::new(Some(observer)));
+        let (oc, oe) = (observer.clone(), observer.clone());
+        let mut stepped_down = false;
+        let hooks = Hooks {
+            // First pass only: the logger thread steps down to SCHED_OTHER on CPU 0 (under
+            // systemd every thread starts FIFO 80 on CPU 1); one warning if that is refused.
+            before_drain: Box::new(move || {
+                if !stepped_down {
+                    stepped_down = true;
+                    for w in apply(&RtRequest::housekeeping(0)).warnings {
+                        eprintln!("rtmaster: warning: logger thread setting refused: {w}");
+                    }
+                }
+            }),
+            // The mutex is only ever taken on the logger thread (and once after it ended).
+            on_cycle: Box::new(move |r| {
+                if let Some(o) = oc.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+                    o.on_cycle(r);
+                }
+            }),
+            on_event: Box::new(move |e| {
+                if let Some(o) = oe.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+                    o.on_event(e);
+                }
+            }),
+        };
+        let (producer, handle) = logger::start_with(cfg, dir, info, hooks)
+            .map_err(|e| format!("cannot start the MCAP log in {}: {e}", dir.display()))?;
+        let sink = Sink::Mcap(McapSink {
+            producer,
+            wait_for_room: lockstep,
+        });
+        return Ok((
+            sink,
+            Drain::Mcap { handle, observer },
+            session_dir.display().to_string(),
+        ));
+    }
     let cycles = Arc::new(ArrayQueue::new(cfg.log.queue_capacity_cycles.max(16)));
     let events = Arc::new(ArrayQueue::new(1024));
-    let sink = QueueSink {
+    let sink = Sink::Queue(QueueSink {
         cycles: cycles.clone(),
         events: events.clone(),
-    };
-    let names: Vec<String> = cfg.joint_names().map(String::from).collect();
-    let period_s = cfg.period_s();
+    });
     let thread = std::thread::Builder::new()
         .name("rtmaster-log".into())
         .spawn(move || {
-            let mut acc = TrackingAccumulator::new(period_s, names.len());
-            let mut evs = Vec::new();
-            let mut trace_error = None;
-            let mut w = csv.and_then(|p| match std::fs::File::create(&p) {
-                Ok(f) => Some(std::io::BufWriter::new(f)),
-                Err(e) => {
-                    trace_error = Some(format!("{}: {e}", p.display()));
-                    None
-                }
-            });
-            if let Some(w) = w.as_mut() {
-                let _ = write!(w, "controller,cycle,t_s");
-                for n in &names {
-                    for col in ["q_des_rad", "q_rad", "e_rad", "torque_nm", "gain_kgm2", "s"] {
-                        let _ = write!(w, ",{n}.{col}");
-                    }
-                }
-                let _ = writeln!(w);
+            for w in apply(&RtRequest::housekeeping(0)).warnings {
+                eprintln!("rtmaster: warning: log drain thread setting refused: {w}");
             }
-            let mut control_start: Option<u64> = None;
+            let mut obs = observer;
             loop {
                 let finished = board.phase.load(Relaxed) == super::board::phase::FINISHED;
                 let mut idle = true;
-                while let Some(e) = events.pop() {
-                    idle = false;
-                    if e.kind == EventKind::RunStarted {
-                        control_start = Some(e.cycle);
-                    }
-                    evs.push(e);
-                }
                 while let Some(r) = cycles.pop() {
                     idle = false;
-                    // The RT thread pushes RunStarted before the first control record: look again.
-                    while let Some(e) = events.pop() {
-                        if e.kind == EventKind::RunStarted {
-                            control_start = Some(e.cycle);
-                        }
-                        evs.push(e);
-                    }
-                    // Only control cycles enter Table 1 and the trace (start-up cycles have no setpoint).
-                    let Some(k0) = control_start else { continue };
-                    if r.cycle < k0 {
-                        continue;
-                    }
-                    let kc = r.cycle - k0;
-                    if kc >= total_control_cycles {
-                        continue;
-                    }
-                    acc.push(kc, r.joints());
-                    if let Some(w) = w.as_mut() {
-                        let _ = write!(w, "{},{},{:.6}", kind.as_str(), kc, kc as f64 * period_s);
-                        for j in r.joints() {
-                            for v in [
-                                j.q_des_rad,
-                                j.q_meas_rad,
-                                j.error_rad,
-                                j.torque_cmd_nm,
-                                j.gain_kgm2,
-                                j.sliding,
-                            ] {
-                                let _ = write!(w, ",{v:e}");
-                            }
-                        }
-                        let _ = writeln!(w);
-                    }
+                    obs.on_cycle(&r);
+                }
+                while let Some(e) = events.pop() {
+                    idle = false;
+                    obs.on_event(&e);
                 }
                 if finished && idle && cycles.is_empty() && events.is_empty() {
                     break;
@@ -144,17 +327,15 @@ pub fn start(
                     std::thread::sleep(Duration::from_millis(5));
                 }
             }
-            if let Some(mut w) = w
-                && let Err(e) = w.flush()
-            {
-                trace_error = Some(e.to_string());
-            }
+            let (table, events, trace_error) = obs.finish();
             DrainResult {
-                table: acc.finish(&names),
-                events: evs,
+                table,
+                events,
                 trace_error,
+                log_error: None,
+                files: Vec::new(),
             }
         })
-        .expect("spawn log drain");
-    (sink, Drain { thread })
+        .map_err(|e| format!("spawn log drain: {e}"))?;
+    Ok((sink, Drain::Queue(thread), "disabled".into()))
 }

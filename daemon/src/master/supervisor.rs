@@ -1,8 +1,11 @@
 //! The supervisor thread (a normal thread, never the RT one): holds the daemon's lock (the
 //! exclusively created status service), answers `rtmaster status` / `stop`, and performs the
-//! mailbox identity checks the RT thread asks for through the board.
+//! mailbox identity checks the RT thread asks for through the board. Under systemd it is also the
+//! one that talks to the notification socket: `READY=1` once the bus exists, `STATUS=` on phase
+//! changes, `WATCHDOG=1` only while the RT loop's heartbeat advances, `STOPPING=1` at the end.
 
 use super::board::{Board, identity, phase};
+use crate::sdnotify::{Notifier, Watchdog};
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::{
     Cia402State, Identity, JointStatus, MailboxRequest, ServiceNames, StatusCommand, StatusReply,
@@ -21,6 +24,119 @@ pub struct RunInfo {
     pub controller: u8,
     pub period_ns: u64,
     pub log_path: String,
+    /// The RT thread's `RtReport` line.
+    pub rt_settings: String,
+    pub joint_count: usize,
+}
+
+/// The systemd side: the watchdog (if `WATCHDOG_USEC` asks for one) or a plain notifier.
+struct Systemd {
+    watchdog: Option<Watchdog>,
+    plain: Option<Notifier>,
+    /// One warning per kind of failure, not one per message.
+    warned: bool,
+    ready: bool,
+    phase_told: Option<u8>,
+    stopping: bool,
+}
+
+impl Systemd {
+    fn from_env(board: &Board) -> Systemd {
+        let mut warned = false;
+        let watchdog = match Watchdog::from_env(board.heartbeat.clone(), Instant::now()) {
+            Ok(w) => w,
+            Err(e) => {
+                eprintln!("rtmaster: warning: systemd watchdog not set up: {e}");
+                warned = true;
+                None
+            }
+        };
+        if let Some(w) = &watchdog {
+            eprintln!(
+                "rtmaster: systemd watchdog: WATCHDOG=1 every {} ms while the RT loop beats",
+                w.feed_interval().as_millis()
+            );
+        }
+        let plain = if watchdog.is_some() {
+            None
+        } else {
+            Notifier::from_env().unwrap_or_else(|e| {
+                eprintln!("rtmaster: warning: NOTIFY_SOCKET unusable: {e}");
+                warned = true;
+                None
+            })
+        };
+        Systemd {
+            watchdog,
+            plain,
+            warned,
+            ready: false,
+            phase_told: None,
+            stopping: false,
+        }
+    }
+
+    fn send(&mut self, f: impl Fn(&Notifier) -> std::io::Result<()>) {
+        let n = match (&self.watchdog, &self.plain) {
+            (Some(w), _) => w.notifier(),
+            (None, Some(n)) => n,
+            (None, None) => return,
+        };
+        if let Err(e) = f(n)
+            && !self.warned
+        {
+            self.warned = true;
+            eprintln!("rtmaster: warning: sd_notify failed (further failures not reported): {e}");
+        }
+    }
+
+    /// Called every supervisor pass: readiness, phase lines, the watchdog.
+    fn poll(&mut self, board: &Board, info: &RunInfo) {
+        if !self.ready && board.bus_ready.load(Relaxed) {
+            self.ready = true;
+            // The joint units are ordered after this one: they start only after READY=1.
+            self.send(|n| n.ready());
+            let text = format!(
+                "bus up, waiting for {} joints; rt: {}",
+                info.joint_count, info.rt_settings
+            );
+            self.send(|n| n.status(&text));
+        }
+        let ph = board.phase.load(Relaxed);
+        if self.ready && self.phase_told != Some(ph) {
+            self.phase_told = Some(ph);
+            match ph {
+                phase::RUNNING => {
+                    let text = format!(
+                        "running: control phase, {} joints, period {} us",
+                        info.joint_count,
+                        info.period_ns / 1000
+                    );
+                    self.send(|n| n.status(&text));
+                }
+                phase::STOPPING => self.stopping(),
+                _ => {}
+            }
+        }
+        let tick = match self.watchdog.as_mut() {
+            Some(w) => w.tick(Instant::now()),
+            None => return,
+        };
+        if let Err(e) = tick
+            && !self.warned
+        {
+            self.warned = true;
+            eprintln!("rtmaster: warning: sd_notify watchdog failed: {e}");
+        }
+    }
+
+    fn stopping(&mut self) {
+        if !self.stopping {
+            self.stopping = true;
+            self.send(|n| n.stopping());
+            self.send(|n| n.status("stopping: joints to SAFE-OP, log closing"));
+        }
+    }
 }
 
 pub struct Supervisor {
@@ -44,6 +160,12 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
     let thread = std::thread::Builder::new()
         .name("rtmaster-supervisor".into())
         .spawn(move || {
+            // Under systemd the whole process starts FIFO on the RT CPU: this thread steps down.
+            for w in rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::housekeeping(0))
+                .warnings
+            {
+                eprintln!("rtmaster: warning: supervisor thread setting refused: {w}");
+            }
             let setup = || -> Result<_, String> {
                 let names = ServiceNames::from_config(&cfg);
                 let node = services::node(&format!("{}-supervisor", names.master_node()))?;
@@ -79,7 +201,9 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
             let names: Vec<String> = cfg.joint_names().map(String::from).collect();
             let expected: Vec<Identity> = names.iter().map(|n| Identity::expected(&cfg, n).expect("joint")).collect();
             let mut pending: Vec<Option<(Instant, _)>> = (0..names.len()).map(|_| None).collect();
+            let mut systemd = Systemd::from_env(&board);
             loop {
+                systemd.poll(&board, &info);
                 for j in 0..names.len() {
                     let jb = &board.joints[j];
                     if jb.identity.load(Relaxed) == identity::REQUESTED
@@ -122,6 +246,7 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
                     let _ = req.send_copy(snapshot(&board, &info, &names));
                 }
                 if board.phase.load(Relaxed) == phase::FINISHED {
+                    systemd.stopping();
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(2));
@@ -161,8 +286,18 @@ pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply 
         round_trip_max_ns: board.round_trip.max_ns(),
         log_drops: board.log_drops.load(Relaxed),
         log_path: fixed_str(&info.log_path),
+        rt_settings: fixed_str(&info.rt_settings),
         ..Default::default()
     };
+    if let Some((minor, major)) = super::board::steady_state_faults(board) {
+        r.rt_page_faults_minor = minor;
+        r.rt_page_faults_major = major;
+    }
+    let emulator_rt = board
+        .emulator_rt
+        .lock()
+        .map(|v| v.clone())
+        .unwrap_or_default();
     for (j, name) in names.iter().enumerate() {
         let b = &board.joints[j];
         let sw = b.statusword.load(Relaxed);
@@ -180,6 +315,7 @@ pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply 
             recoveries: b.recoveries.load(Relaxed),
             rejected_frames: b.rejected_frames.load(Relaxed),
             position_actual_inc: b.position_counts.load(Relaxed) as u32 as i32,
+            rt_settings: fixed_str(emulator_rt.get(j).map_or("", String::as_str)),
             ..Default::default()
         };
     }

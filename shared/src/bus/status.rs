@@ -37,8 +37,8 @@ pub struct StatusRequest {
 }
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("rtmaster.bus.JointStatus.v1")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("rtmaster.bus.JointStatus.v2")]
 pub struct JointStatus {
     pub name: [u8; 32],
     /// AL status register as last reported (state | error flag).
@@ -58,11 +58,37 @@ pub struct JointStatus {
     pub rejected_frames: u64,
     pub position_actual_inc: i32,
     pub _pad2: u32,
+    /// The emulator's real-time settings as it read them back (compact `RtReport` line, collected
+    /// by `launch` from the emulator's start-up output; empty when the joint was started elsewhere).
+    pub rt_settings: [u8; 128],
+}
+
+impl Default for JointStatus {
+    fn default() -> Self {
+        JointStatus {
+            name: [0; 32],
+            al_state: 0,
+            cia402_state: 0,
+            lost: 0,
+            _pad: 0,
+            statusword: 0,
+            al_status_code: 0,
+            error_code: 0,
+            consecutive_misses: 0,
+            misses_total: 0,
+            lost_events: 0,
+            recoveries: 0,
+            rejected_frames: 0,
+            position_actual_inc: 0,
+            _pad2: 0,
+            rt_settings: [0; 128],
+        }
+    }
 }
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("rtmaster.bus.StatusReply.v1")]
+#[type_name("rtmaster.bus.StatusReply.v2")]
 pub struct StatusReply {
     pub pid: u32,
     pub joint_count: u8,
@@ -88,6 +114,12 @@ pub struct StatusReply {
     pub round_trip_max_ns: u64,
     pub log_drops: u64,
     pub log_path: [u8; 256],
+    /// The RT thread's `RtReport` line (what the kernel reports in force).
+    pub rt_settings: [u8; 256],
+    /// Page faults of the RT thread in the steady-state loop so far (from the arming cycle on;
+    /// 0 before it).
+    pub rt_page_faults_minor: u64,
+    pub rt_page_faults_major: u64,
     pub joints: [JointStatus; MAX_JOINTS],
 }
 
@@ -115,6 +147,9 @@ impl Default for StatusReply {
             round_trip_max_ns: 0,
             log_drops: 0,
             log_path: [0; 256],
+            rt_settings: [0; 256],
+            rt_page_faults_minor: 0,
+            rt_page_faults_major: 0,
             joints: [JointStatus::default(); MAX_JOINTS],
         }
     }
