@@ -1,0 +1,525 @@
+//! Deadlines under injected faults, judged from the MCAP log of a real `rtmaster launch` (daemon
+//! plus one emulator process per joint, realtime clock): an injected stall skips exactly the
+//! deadlines it covers, counted once, and the schedule stays on its absolute grid; joints hold
+//! their torque through a stall shorter than their watchdog and trip it through a longer one; a
+//! slow reply makes exactly its cycles INCOMPLETE; a NaN torque never reaches the bus.
+//!
+//! Nothing here compares wall-clock durations with a threshold. The injected faults are exact;
+//! what a loaded 2-core VM adds on its own (a late wake-up, a late reply) is either tolerated
+//! (checked only where the injection acts) or, when it lands exactly on the injected cycles and
+//! would change the expected count, recognised from the log and the run repeated once.
+
+use rtmaster_shared::bus::{AL_ERROR_FLAG, AlState, Cia402State, al_code};
+use rtmaster_shared::config::Config;
+use rtmaster_system_tests::*;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+
+const PERIOD_NS: u64 = 1_000_000;
+/// Launches of this file run one at a time: two masters on the RT CPU would disturb each other.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// One topic exported by `rtmaster inspect --csv`.
+struct Table {
+    cols: HashMap<String, usize>,
+    rows: Vec<Vec<String>>,
+    /// Row index by cycle.
+    by_cycle: HashMap<u64, usize>,
+}
+
+impl Table {
+    fn load(session: &Path, topic: &str, dir: &Path) -> Table {
+        let out = dir.join(format!("{}.csv", topic.replace('/', "_")));
+        let st = Command::new(rtmaster_bin())
+            .arg("inspect")
+            .arg(session)
+            .arg("--csv")
+            .arg(&out)
+            .args(["--topic", topic])
+            .output()
+            .expect("inspect --csv");
+        assert!(
+            st.status.success(),
+            "inspect --csv {topic}: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let text = std::fs::read_to_string(&out).expect("csv");
+        let mut lines = text.lines();
+        let cols: HashMap<String, usize> = lines
+            .next()
+            .expect("header")
+            .split(',')
+            .enumerate()
+            .map(|(i, c)| (c.to_string(), i))
+            .collect();
+        let rows: Vec<Vec<String>> = lines
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect();
+        let ci = cols["cycle"];
+        let by_cycle = rows
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (r[ci].parse().expect("cycle"), i))
+            .collect();
+        Table {
+            cols,
+            rows,
+            by_cycle,
+        }
+    }
+    fn has(&self, cycle: u64) -> bool {
+        self.by_cycle.contains_key(&cycle)
+    }
+    fn get(&self, cycle: u64, col: &str) -> f64 {
+        let r = &self.rows[*self
+            .by_cycle
+            .get(&cycle)
+            .unwrap_or_else(|| panic!("cycle {cycle} not logged"))];
+        r[*self
+            .cols
+            .get(col)
+            .unwrap_or_else(|| panic!("no column {col}"))]
+        .parse()
+        .unwrap_or_else(|_| panic!("{col} at {cycle}"))
+    }
+    fn cycles(&self) -> Vec<u64> {
+        let mut c: Vec<u64> = self.by_cycle.keys().copied().collect();
+        c.sort_unstable();
+        c
+    }
+}
+
+struct Event {
+    cycle: u64,
+    kind: String,
+    text: String,
+}
+
+struct Run {
+    stdout: String,
+    stderr: String,
+    ok: bool,
+    session: PathBuf,
+    dir: PathBuf,
+    events: Vec<Event>,
+}
+
+impl Run {
+    fn events(&self, kind: &str) -> Vec<&Event> {
+        self.events.iter().filter(|e| e.kind == kind).collect()
+    }
+    fn run_started(&self) -> u64 {
+        self.events("RunStarted")
+            .first()
+            .unwrap_or_else(|| panic!("no RunStarted: {}\n{}", self.stdout, self.stderr))
+            .cycle
+    }
+    fn table(&self, topic: &str) -> Table {
+        Table::load(&self.session, topic, &self.dir)
+    }
+}
+
+/// The default configuration with `edits` (exact `from` → `to` line replacements) in a file.
+fn config_with(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = rtmaster_shared::config::DEFAULT_TOML.to_string();
+    for (from, to) in edits {
+        assert!(text.contains(from), "default config has no {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join("config.toml");
+    std::fs::write(&p, &text).expect("write config");
+    Config::load(&p).expect("edited config valid");
+    p
+}
+
+fn launch(test: &str, config: Option<&Path>, args: &[&str]) -> Run {
+    let dir = temp_dir(test);
+    let logs = dir.join("runs");
+    let mut cmd = Command::new(rtmaster_bin());
+    cmd.args(["launch", "--clock", "realtime", "--prefix"])
+        .arg(unique_prefix(test))
+        .arg("--log-dir")
+        .arg(&logs)
+        .args(args);
+    if let Some(c) = config {
+        cmd.arg("--config").arg(c);
+    }
+    let out = cmd.output().expect("launch");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let session = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("log: "))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("no log line: {stdout}\n{stderr}"));
+    assert!(
+        session.is_dir(),
+        "{} is no session folder",
+        session.display()
+    );
+    let js = Command::new(rtmaster_bin())
+        .arg("inspect")
+        .arg(&session)
+        .arg("--json")
+        .output()
+        .expect("inspect --json");
+    assert!(
+        js.status.success(),
+        "{}",
+        String::from_utf8_lossy(&js.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&js.stdout).expect("json");
+    let events = doc["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .map(|e| Event {
+            cycle: e["cycle"].as_u64().expect("cycle"),
+            kind: e["kind"].as_str().expect("kind").to_string(),
+            text: e["text"].as_str().expect("text").to_string(),
+        })
+        .collect();
+    Run {
+        stdout,
+        stderr,
+        ok: out.status.success(),
+        session,
+        dir,
+        events,
+    }
+}
+
+/// The injected stall's DeadlineMissed: (cycle it was reported at, cycles skipped, lateness ns)
+/// from the daemon's own event line (`event: cycle=.. kind=DeadlineMissed .. value=.. value2=..`),
+/// the first at or after `from_cycle`.
+fn stall_event(run: &Run, from_cycle: u64) -> (u64, u64, u64) {
+    run.stdout
+        .lines()
+        .filter(|l| l.contains("kind=DeadlineMissed"))
+        .map(|l| {
+            let kv = |k: &str| {
+                l.split_whitespace()
+                    .find_map(|t| t.strip_prefix(k))
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .unwrap_or_else(|| panic!("{k} in {l}"))
+            };
+            (
+                kv("cycle=") as u64,
+                kv("value=") as u64,
+                kv("value2=") as u64,
+            )
+        })
+        .find(|e| e.0 >= from_cycle)
+        .unwrap_or_else(|| panic!("no DeadlineMissed from {from_cycle}: {}", run.stdout))
+}
+
+/// Run `launch` with a stall of `periods` at control cycle `at`; repeat once if the machine added
+/// a whole period of its own lateness on top of the injected one (visible in the event's
+/// lateness), which would legitimately skip one deadline more.
+fn launch_stall(test: &str, config: Option<&Path>, at: u64, periods: f64) -> (Run, u64) {
+    let expected = periods.floor() as u64;
+    let stall = format!("{at}:{periods}");
+    let mut last = None;
+    for _attempt in 0..2 {
+        let run = launch(
+            test,
+            config,
+            &["--duration", "0.8", "--inject-stall", &stall],
+        );
+        let k0 = run.run_started();
+        let (cycle, skipped, late_ns) = stall_event(&run, k0 + at);
+        assert!(
+            late_ns >= (periods * PERIOD_NS as f64) as u64,
+            "the stall lasts at least {periods} periods: {late_ns} ns"
+        );
+        if late_ns < (expected + 1) * PERIOD_NS {
+            assert_eq!(
+                skipped, expected,
+                "{periods} periods late skip {expected} deadlines"
+            );
+            return (run, cycle);
+        }
+        eprintln!(
+            "the machine added its own lateness to the stall ({late_ns} ns): running once more"
+        );
+        last = Some(run);
+    }
+    let run = last.expect("a run");
+    panic!(
+        "two runs in a row woke a whole period later than the injected stall:\n{}",
+        run.stdout
+    );
+}
+
+#[test]
+fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let (run, resumed) = launch_stall("stall55", None, 300, 5.5);
+    assert!(run.ok, "run failed: {}\n{}", run.stdout, run.stderr);
+    let k0 = run.run_started();
+    // The stall began at the wake-up of control cycle 300 (no spontaneous skip just before it:
+    // the event's count says exactly 5 deadlines passed during it).
+    let stalled = resumed - 5;
+    assert!(
+        stalled >= k0 + 300,
+        "stall at control cycle 300 (or the first after it)"
+    );
+    let timing = run.table("/rtmaster/cycle_timing");
+
+    // Skipped: exactly cycles stalled..stalled+4 are absent, the neighbours present.
+    assert!(timing.has(stalled - 1) && timing.has(resumed));
+    for k in stalled..resumed {
+        assert!(!timing.has(k), "cycle {k} was skipped, yet logged");
+    }
+    // Counted once: one DeadlineMissed for this stall, the running total steps by exactly 5.
+    let at_stall = run
+        .events("DeadlineMissed")
+        .into_iter()
+        .filter(|e| e.cycle == resumed)
+        .count();
+    assert_eq!(at_stall, 1, "one event for the stall");
+    let ev = run
+        .events("DeadlineMissed")
+        .into_iter()
+        .find(|e| e.cycle == resumed)
+        .unwrap();
+    assert!(
+        ev.text.starts_with("deadline missed: 5 cycle(s) skipped"),
+        "{}",
+        ev.text
+    );
+    assert_eq!(
+        timing.get(resumed, "missed_deadlines_total")
+            - timing.get(stalled - 1, "missed_deadlines_total"),
+        5.0
+    );
+
+    // The absolute grid: every logged stamp is start + offset + k·T with one offset for the whole
+    // run (a schedule re-anchored at the late wake-up would shift it), and the first wake-up after
+    // the stall is measured against t0 + resumed·T: 5.5 − 5 = half a period late, not "on time".
+    let cycles = timing.cycles();
+    let offset = |k: u64| {
+        timing.rows[timing.by_cycle[&k]][timing.cols["stamp_ns"]]
+            .parse::<u64>()
+            .unwrap()
+            - k * PERIOD_NS
+    };
+    let first = offset(cycles[0]);
+    for &k in &cycles {
+        assert_eq!(offset(k), first, "cycle {k} off the grid t0 + k·T");
+    }
+    let late_us = timing.get(resumed, "wake_latency_us");
+    assert!(
+        (500.0..1000.0).contains(&late_us),
+        "woke {late_us} µs after t0 + {resumed}·T"
+    );
+    for &k in cycles.iter().filter(|&&k| k > resumed) {
+        assert!(
+            timing.get(k, "wake_latency_us") < 1000.0,
+            "latency is measured against the grid: never a whole period"
+        );
+    }
+
+    // Joints hold their torque through a stall shorter than their watchdog (100 ms): still OP,
+    // enabled, answering, and the torque they report at `resumed` (reply to frame stalled−1) is the
+    // one that frame commanded.
+    let state = run.table("/rtmaster/controller_state");
+    for j in 0..joint_names().len() {
+        for k in [resumed, resumed + 1, resumed + 5] {
+            let al = state.get(k, &format!("al_state[{j}]")) as u8;
+            let sw = state.get(k, &format!("statusword[{j}]")) as u16;
+            assert_eq!(al, AlState::Op as u8, "joint {j} AL at {k}");
+            assert_eq!(
+                Cia402State::from_statusword(sw),
+                Cia402State::OperationEnabled,
+                "joint {j} at {k}"
+            );
+        }
+        assert_eq!(state.get(resumed, &format!("reply_ok[{j}]")), 1.0);
+        assert_eq!(
+            state.get(resumed, &format!("torque_actual_nm[{j}]")),
+            state.get(stalled - 1, &format!("torque_cmd_nm[{j}]")),
+            "joint {j} holds the last commanded torque"
+        );
+    }
+    assert!(run.events("JointLost").iter().all(|e| e.cycle < k0));
+    assert!(
+        !run.stderr.contains("watchdog expired"),
+        "5.5 ms is shorter than the 100 ms watchdog: {}",
+        run.stderr
+    );
+}
+
+#[test]
+fn stall_longer_than_the_drive_watchdog_trips_every_joint_and_they_come_back() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = temp_dir("stallwd_cfg");
+    let cfg = config_with(&dir, &[("watchdog_ms = 100 ", "watchdog_ms = 20 ")]);
+    let (run, resumed) = launch_stall("stallwd", Some(&cfg), 200, 30.5);
+    let ev = run
+        .events("DeadlineMissed")
+        .into_iter()
+        .find(|e| e.cycle == resumed)
+        .expect("event in the log");
+    assert!(
+        ev.text.starts_with("deadline missed: 30 cycle(s) skipped"),
+        "{}",
+        ev.text
+    );
+    let n = joint_names().len();
+    for name in joint_names() {
+        assert!(
+            run.stderr
+                .contains(&format!("joint-emulator {name}: watchdog expired")),
+            "{name}'s 20 ms watchdog fired: {}",
+            run.stderr
+        );
+    }
+    // The log shows it: after the stall each joint reports SAFE-OP+ERR with the sync-manager
+    // watchdog code (its first reply to a new frame), then the master walks it back to OP.
+    let state = run.table("/rtmaster/controller_state");
+    let after: Vec<u64> = state
+        .cycles()
+        .into_iter()
+        .filter(|&k| k >= resumed)
+        .collect();
+    for j in 0..n {
+        let tripped = after.iter().take(20).find(|&&k| {
+            let al = state.get(k, &format!("al_state[{j}]")) as u8;
+            al & AL_ERROR_FLAG != 0
+                && state.get(k, &format!("al_status_code[{j}]")) as u16 == al_code::SM_WATCHDOG
+        });
+        let tripped =
+            *tripped.unwrap_or_else(|| panic!("joint {j}: no SAFE-OP+ERR 0x001B after the stall"));
+        let back = after.iter().find(|&&k| {
+            k > tripped
+                && state.get(k, &format!("al_state[{j}]")) as u8 == AlState::Op as u8
+                && Cia402State::from_statusword(state.get(k, &format!("statusword[{j}]")) as u16)
+                    == Cia402State::OperationEnabled
+        });
+        assert!(
+            back.is_some(),
+            "joint {j} back to OP, enabled, after the trip"
+        );
+    }
+    assert!(
+        run.ok,
+        "the run completes after the recovery: {}\n{}",
+        run.stdout, run.stderr
+    );
+}
+
+#[test]
+fn slow_replies_make_exactly_their_cycles_incomplete() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = temp_dir("slow_cfg");
+    // Four late replies in a row must not count as a lost joint here.
+    let cfg = config_with(
+        &dir,
+        &[(
+            "lost_after_missed_cycles = 3 ",
+            "lost_after_missed_cycles = 10 ",
+        )],
+    );
+    const FIRST: u64 = 600;
+    const COUNT: u64 = 4;
+    let joint = 1; // r_knee_pitch
+    let name = &joint_names()[joint];
+    let arg = format!("{name}:{FIRST}:{COUNT}:1500");
+    for attempt in 0..2 {
+        let run = launch(
+            "slow",
+            Some(&cfg),
+            &["--duration", "0.8", "--inject-slow-reply", &arg],
+        );
+        assert!(run.ok, "run failed: {}\n{}", run.stdout, run.stderr);
+        let timing = run.table("/rtmaster/cycle_timing");
+        let state = run.table("/rtmaster/controller_state");
+        // The master judges at k + 1 the replies to frame k: cycles FIRST+1 ..= FIRST+COUNT.
+        for k in FIRST + 1..=FIRST + COUNT {
+            assert!(
+                timing.has(k),
+                "cycle {k} logged (no deadline skipped over it)"
+            );
+            assert_eq!(
+                state.get(k, &format!("reply_ok[{joint}]")),
+                0.0,
+                "the reply to frame {} came 1.5 periods late",
+                k - 1
+            );
+            assert_eq!(
+                timing.get(k, "wkc_verdict"),
+                1.0,
+                "INCOMPLETE at {k}, not ZERO"
+            );
+        }
+        // Exactly those: the joint answers the frames before and after on time. A spontaneous
+        // miss right there (the VM's, not the injection's) is told apart and the run repeated.
+        let edges = [FIRST, FIRST + COUNT + 1];
+        let edge_ok = edges.iter().all(|&k| {
+            timing.has(k)
+                && timing.get(k, "wkc_verdict") == 2.0
+                && state.get(k, &format!("reply_ok[{joint}]")) == 1.0
+        });
+        if edge_ok {
+            let incomplete = (FIRST..=FIRST + COUNT + 1)
+                .filter(|&k| timing.get(k, "wkc_verdict") == 1.0)
+                .count() as u64;
+            assert_eq!(incomplete, COUNT);
+            return;
+        }
+        eprintln!("attempt {attempt}: a spontaneous miss at the window's edge; running once more");
+    }
+    panic!("the cycles around the injected slow replies were not COMPLETE in two runs");
+}
+
+#[test]
+fn nan_torque_is_caught_before_the_bus_torque_off_fault_logged() {
+    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let run = launch("nan", None, &["--duration", "0.5", "--inject-nan", "100:2"]);
+    assert!(!run.ok, "a controller fault fails the run");
+    assert!(
+        run.stderr
+            .contains("controller fault: joint 2: torque_nm = NaN"),
+        "{}",
+        run.stderr
+    );
+    let k0 = run.run_started();
+    let faults = run.events("ControllerFault");
+    assert_eq!(faults.len(), 1, "one fault event");
+    assert_eq!(faults[0].cycle, k0 + 100);
+    assert_eq!(
+        faults[0].text,
+        format!(
+            "{}: controller output out of bounds (NaN)",
+            joint_names()[2]
+        ),
+        "the log names the joint and the value"
+    );
+    assert!(
+        run.stdout.contains(&format!(
+            "event: cycle={} kind=ControllerFault joint=2 value=NaN",
+            k0 + 100
+        )),
+        "{}",
+        run.stdout
+    );
+    // Torque off: the frame of the fault cycle already carries zero torque, so the replies to it
+    // (read one cycle later) report none applied, on every joint.
+    // (A reply the VM delayed is skipped: the first reply to the fault frame or later counts.)
+    let state = run.table("/rtmaster/controller_state");
+    for j in 0..joint_names().len() {
+        let k = state
+            .cycles()
+            .into_iter()
+            .find(|&k| k > k0 + 100 && state.get(k, &format!("reply_ok[{j}]")) == 1.0)
+            .unwrap_or_else(|| panic!("joint {j} answered after the fault"));
+        assert_eq!(
+            state.get(k, &format!("torque_actual_nm[{j}]")),
+            0.0,
+            "joint {j} torque off at {k}"
+        );
+    }
+}
