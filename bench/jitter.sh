@@ -68,6 +68,9 @@ steal_pct() { # TICKS_BEFORE TICKS_AFTER SECONDS
         "$1" "$2" "$3" "$TICK_HZ" "$(nproc)"
 }
 
+# The 1/5/15-minute load averages (other builds on a shared host show up here), as `uptime` prints them.
+loadavg() { cut -d' ' -f1-3 /proc/loadavg; }
+
 STRESS_PID=""
 start_load() {
     stress-ng --cpu 1 --taskset "$LOAD_CPU" --timeout "$((DURATION_S + 60))s" --quiet &
@@ -131,17 +134,18 @@ EOF
 }
 
 run_cyclictest() { # NAME PERIOD_US LOAD(idle|load)
-    local name=$1 period_us=$2 load=$3 loops cmd s0 s1
+    local name=$1 period_us=$2 load=$3 loops cmd s0 s1 la
     loops=$((DURATION_S * 1000000 / period_us))
     cmd="cyclictest -m -p $PRIO -a $RT_CPU -i $period_us -l $loops -q -h $HIST_RANGE_US"
-    echo "== $name: $cmd ($load)" >&2
+    la=$(loadavg)
+    echo "== $name: $cmd ($load; load average before: $la)" >&2
     [ "$load" = load ] && start_load
     s0=$(steal_ticks)
     # shellcheck disable=SC2086
     $cmd --histfile="$OUT/raw/$name.hist" >"$OUT/raw/$name.log" 2>&1
     s1=$(steal_ticks)
     stop_load
-    python3 "$BENCH/summarize.py" hist "$OUT/raw/$name.hist" "command=$cmd" "load=$load" \
+    python3 "$BENCH/summarize.py" hist "$OUT/raw/$name.hist" "command=$cmd" "load=$load" "loadavg=$la" \
         "period_us=$period_us" "steal_pct=$(steal_pct "$s0" "$s1" "$DURATION_S")" >"$OUT/$name.json"
 }
 
@@ -156,12 +160,13 @@ not_run() { # NAME REASON
 }
 
 run_rtmaster() { # NAME CONFIG LOAD BASELINE
-    local name=$1 config=$2 load=$3 baseline=$4 dir cfg session s0 s1
+    local name=$1 config=$2 load=$3 baseline=$4 dir cfg session s0 s1 la
     dir="$OUT/runs/$name"
     mkdir -p "$dir"
     cfg="$dir/$(basename "$config")"
     sed -E "s/^duration_s = [0-9.]+/duration_s = $DURATION_S.0/" "$config" >"$cfg"
-    echo "== $name: rtmaster launch --config $(basename "$config") ($load)" >&2
+    la=$(loadavg)
+    echo "== $name: rtmaster launch --config $(basename "$config") ($load; load average before: $la)" >&2
     if ! "$RTMASTER" config --check "$cfg" >"$OUT/raw/$name.check" 2>&1; then
         not_run "$name" "config rejected: $(tail -1 "$OUT/raw/$name.check")"; return
     fi
@@ -182,7 +187,8 @@ run_rtmaster() { # NAME CONFIG LOAD BASELINE
         not_run "$name" "rtmaster inspect --json failed: $(first_error "$OUT/raw/$name.inspect.err")"; return
     fi
     python3 "$BENCH/summarize.py" inspect "$OUT/raw/$name.inspect.json" "baseline=$baseline" \
-        "config=$(basename "$config")" "load=$load" "session=$session" \
+        "config=$(basename "$config")" "load=$load" "session=$session" "loadavg=$la" \
+        "launch_log=$OUT/raw/$name.log" \
         "steal_pct=$(steal_pct "$s0" "$s1" "$DURATION_S")" >"$OUT/$name.json"
 }
 

@@ -12,30 +12,49 @@ If `rtmaster inspect --json` names its keys differently, change RTMASTER_KEYS be
 
 import json
 import pathlib
+import re
 import sys
 
 # Normalised field -> candidate dotted paths in `rtmaster inspect SESSION --json`, first found wins.
 # A dotted path walks nested objects; a key that itself contains dots is also tried whole.
+# The first candidate of each list is the key `rtmaster inspect --json` uses (daemon/src/inspect).
 RTMASTER_KEYS = {
-    "wake_p50_us": ["timing.wake_latency_us.p50"],
-    "wake_p99_us": ["timing.wake_latency_us.p99"],
-    "wake_p999_us": ["timing.wake_latency_us.p999", "timing.wake_latency_us.p99_9"],
-    "wake_max_us": ["timing.wake_latency_us.max"],
-    "compute_p50_us": ["timing.compute_us.p50"],
-    "compute_p99_us": ["timing.compute_us.p99"],
-    "compute_p999_us": ["timing.compute_us.p999", "timing.compute_us.p99_9"],
-    "compute_max_us": ["timing.compute_us.max"],
-    "round_trip_p50_us": ["timing.round_trip_us.p50"],
-    "round_trip_p99_us": ["timing.round_trip_us.p99"],
-    "round_trip_p999_us": ["timing.round_trip_us.p999", "timing.round_trip_us.p99_9"],
-    "round_trip_max_us": ["timing.round_trip_us.max"],
-    "wkc_complete": ["wkc.complete"],
-    "wkc_incomplete": ["wkc.incomplete"],
-    "wkc_zero": ["wkc.zero"],
-    "deadline_misses": ["deadline_misses", "timing.deadline_misses"],
-    "cycles": ["cycles", "timing.cycles"],
-    "page_faults": ["page_faults", "rt.page_faults"],
+    "wake_p50_us": ["wake_latency_us.p50", "timing.wake_latency_us.p50"],
+    "wake_p99_us": ["wake_latency_us.p99", "timing.wake_latency_us.p99"],
+    "wake_p999_us": ["wake_latency_us.p99_9", "timing.wake_latency_us.p999", "timing.wake_latency_us.p99_9"],
+    "wake_max_us": ["wake_latency_us.max", "timing.wake_latency_us.max"],
+    "compute_p50_us": ["compute_us.p50", "timing.compute_us.p50"],
+    "compute_p99_us": ["compute_us.p99", "timing.compute_us.p99"],
+    "compute_p999_us": ["compute_us.p99_9", "timing.compute_us.p999", "timing.compute_us.p99_9"],
+    "compute_max_us": ["compute_us.max", "timing.compute_us.max"],
+    "round_trip_p50_us": ["round_trip_us.p50", "timing.round_trip_us.p50"],
+    "round_trip_p99_us": ["round_trip_us.p99", "timing.round_trip_us.p99"],
+    "round_trip_p999_us": ["round_trip_us.p99_9", "timing.round_trip_us.p999", "timing.round_trip_us.p99_9"],
+    "round_trip_max_us": ["round_trip_us.max", "timing.round_trip_us.max"],
+    "wkc_complete": ["wkc_complete", "wkc.complete"],
+    "wkc_incomplete": ["wkc_incomplete", "wkc.incomplete"],
+    "wkc_zero": ["wkc_zero", "wkc.zero"],
+    "deadline_misses": ["missed_deadlines_total", "deadline_misses", "timing.deadline_misses"],
+    "cycles": ["cycles_logged", "cycles", "timing.cycles"],
 }
+
+# Lines of `rtmaster launch`'s own summary (its stdout, saved by jitter.sh) that the log does not
+# carry: the RT thread's steady-state page faults and allocator calls.
+LAUNCH_PATTERNS = {
+    "page_faults_minor": r"page faults of the RT thread: (\d+) minor / \d+ major in the steady-state loop",
+    "page_faults_major": r"page faults of the RT thread: \d+ minor / (\d+) major in the steady-state loop",
+    "alloc_calls": r"steady-state loop over \d+ cycles: (\d+) allocator calls",
+    "alloc_armed_cycles": r"steady-state loop over (\d+) cycles",
+}
+
+
+def from_launch_log(text):
+    """The LAUNCH_PATTERNS figures found in a saved `rtmaster launch` output (None if absent)."""
+    out = {}
+    for field, pattern in LAUNCH_PATTERNS.items():
+        m = re.search(pattern, text)
+        out[field] = int(m.group(1)) if m else None
+    return out
 
 
 def lookup(doc, path):
@@ -155,8 +174,8 @@ def table(results_dir):
     lines = [
         "| run | wake p50 / p99 / p99.9 / max (us) | compute p50 / p99 / max (us) "
         "| round trip p50 / p99 / max (us) | WKC incomplete / zero | deadline misses "
-        "| rtmaster/cyclictest p50 | p99 | steal % |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| rtmaster/cyclictest p50 | p99 | steal % | RT page faults / allocator calls (steady state) | load avg before |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         if name.startswith("cyclictest-"):
@@ -171,19 +190,22 @@ def table(results_dir):
             lines.append(
                 f"| {name} | {wake} | {comp} | {rt} | {wkc} | {fmt(r.get('deadline_misses'))} "
                 f"| {ratio(r.get('wake_p50_us'), base.get('p50_us'))} "
-                f"| {ratio(r.get('wake_p99_us'), base.get('p99_us'))} | {fmt(r.get('steal_pct'))} |"
+                f"| {ratio(r.get('wake_p99_us'), base.get('p99_us'))} | {fmt(r.get('steal_pct'))} "
+                f"| {fmt(r.get('page_faults_minor'))}+{fmt(r.get('page_faults_major'))} / {fmt(r.get('alloc_calls'))} "
+                f"| {fmt(r.get('loadavg'))} |"
             )
         else:
             why = r.get("status", "not run")
-            lines.append(f"| {name} | {why} | | | | | | | |")
+            lines.append(f"| {name} | {why} | | | | | | | | | |")
     lines.append("")
-    lines.append("| cyclictest baseline | samples | p50 / p99 / p99.9 / max (us) | overflows | steal % |")
-    lines.append("|---|---|---|---|---|")
+    lines.append("| cyclictest baseline | samples | p50 / p99 / p99.9 / max (us) | overflows | steal % | load avg before |")
+    lines.append("|---|---|---|---|---|---|")
     for name, r in results.items():
         if name.startswith("cyclictest-"):
             pcts = " / ".join(fmt(r.get(k)) for k in ("p50_us", "p99_us", "p999_us", "max_us"))
             lines.append(
-                f"| {name} | {r.get('samples')} | {pcts} | {r.get('overflows')} | {fmt(r.get('steal_pct'))} |"
+                f"| {name} | {r.get('samples')} | {pcts} | {r.get('overflows')} | {fmt(r.get('steal_pct'))} "
+                f"| {fmt(r.get('loadavg'))} |"
             )
     return "\n".join(lines)
 
@@ -213,7 +235,10 @@ def main(argv):
     elif cmd == "inspect":
         doc = normalise_inspect(json.loads(pathlib.Path(arg).read_text()))
         doc.update({"kind": "rtmaster", "status": "ok"})
-        print(json.dumps({**doc, **extras(argv[3:])}, indent=1))
+        more = extras(argv[3:])
+        if "launch_log" in more:
+            doc.update(from_launch_log(pathlib.Path(str(more["launch_log"])).read_text(errors="replace")))
+        print(json.dumps({**doc, **more}, indent=1))
     else:
         print(table(arg))
     return 0
