@@ -345,6 +345,18 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
         );
     }
     assert!(run.events("JointLost").iter().all(|e| e.cycle < k0));
+    // The stall path is as clean as the rest of the steady-state loop.
+    assert!(
+        run.stdout
+            .contains("page faults of the RT thread: 0 minor / 0 major in the steady-state loop"),
+        "{}",
+        run.stdout
+    );
+    assert!(
+        run.stdout.contains(": 0 allocator calls;"),
+        "{}",
+        run.stdout
+    );
     assert!(
         !run.stderr.contains("watchdog expired"),
         "5.5 ms is shorter than the 100 ms watchdog: {}",

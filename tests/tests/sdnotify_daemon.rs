@@ -41,24 +41,59 @@ fn ready_status_watchdog_while_beating_silence_during_a_stall_and_stopping() {
     let done = Arc::new(AtomicBool::new(false));
     let collector = collect(socket, done.clone());
     // WatchdogSec = 100 ms: fed every 50 ms. The stall (300 periods of 1 ms) spans several feeds.
-    let out = Command::new(rtmaster_bin())
-        .args(["launch", "--clock", "realtime", "--duration", "1.0"])
-        .args(["--inject-stall", "300:300.3"])
-        .arg("--prefix")
-        .arg(unique_prefix("sdnotify"))
-        .arg("--log-dir")
-        .arg(dir.join("runs"))
-        .env("NOTIFY_SOCKET", &path)
-        .env("WATCHDOG_USEC", "100000")
-        .env_remove("WATCHDOG_PID")
-        .output()
-        .expect("launch");
+    let prefix = unique_prefix("sdnotify");
+    let mut daemon = Proc::spawn(
+        "launch",
+        Command::new(rtmaster_bin())
+            .args(["launch", "--clock", "realtime", "--duration", "1.0"])
+            .args(["--inject-stall", "300:300.3"])
+            .arg("--prefix")
+            .arg(&prefix)
+            .arg("--log-dir")
+            .arg(dir.join("runs"))
+            .env("NOTIFY_SOCKET", &path)
+            .env("WATCHDOG_USEC", "100000")
+            .env_remove("WATCHDOG_PID"),
+    );
+    // `rtmaster status` while the trajectory runs: the RT settings in force and the steady-state
+    // page faults of the RT thread, and each emulator's settings as launch collected them.
+    let status = poll(Duration::from_secs(20), || {
+        status_raw(&prefix).filter(|s| s.contains("phase=running"))
+    });
+    let out = daemon.wait_timeout(Duration::from_secs(60));
     done.store(true, Ordering::SeqCst);
     let msgs = collector.join().expect("collector");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let ctx = format!("{msgs:#?}\n{stdout}\n{stderr}");
     assert!(out.status.success(), "launch failed: {ctx}");
+    let status = status.unwrap_or_else(|| panic!("no status while running: {ctx}"));
+    let rt = status
+        .lines()
+        .find_map(|l| l.strip_prefix("rt="))
+        .unwrap_or_else(|| panic!("{status}"));
+    assert!(
+        rt.starts_with("policy=") && rt.contains(" warnings="),
+        "{status}"
+    );
+    assert!(
+        stdout.contains(&format!("rt: {rt}")),
+        "status reports the line the run printed: {status}\n{ctx}"
+    );
+    assert!(
+        status.contains(" page_faults_minor=") && status.contains(" page_faults_major="),
+        "{status}"
+    );
+    for name in joint_names() {
+        let line = status
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("joint_rt={name} ")))
+            .unwrap_or_else(|| panic!("{name}: {status}"));
+        assert!(
+            line.starts_with("policy="),
+            "{name}'s emulator settings: {status}"
+        );
+    }
     assert!(
         stderr.contains("systemd watchdog: WATCHDOG=1 every 50 ms"),
         "{ctx}"
