@@ -214,6 +214,15 @@ impl Watchdog {
         Ok(notifier.map(|n| Watchdog::new(n, heartbeat, interval, now)))
     }
 
+    /// Start the feeding schedule over at `now` from the heartbeat's current value: the daemon
+    /// calls it when the loop is about to run (READY=1), so the time spent setting up before the
+    /// first cycle is not reported as a stalled loop.
+    pub fn restart(&mut self, now: Instant) {
+        self.last_check = now;
+        self.last_cycle = self.heartbeat.cycle();
+        self.stalled = false;
+    }
+
     /// How often the watchdog is fed.
     pub fn feed_interval(&self) -> Duration {
         self.feed_interval
@@ -364,6 +373,16 @@ mod tests {
             msgs,
             ["STATUS=RT loop stalled at cycle 3000: watchdog no longer fed"]
         );
+
+        // Set-up time is not a stall: restarted, the schedule counts from now.
+        let mut wd2 = Watchdog::new(
+            Notifier::connect(&systemd.path()).unwrap(),
+            heartbeat.clone(),
+            interval,
+            t0,
+        );
+        wd2.restart(now);
+        assert_eq!(wd2.tick(now + ms(999)).unwrap(), TickOutcome::NotDue);
 
         // The loop recovers: feeding resumes.
         heartbeat.beat(cycle + 1);

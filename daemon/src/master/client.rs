@@ -2,8 +2,8 @@
 
 use rtmaster_shared::bus::services;
 use rtmaster_shared::bus::{
-    AL_ERROR_FLAG, AlState, Cia402State, ClockMode, ServiceNames, StatusCommand, StatusReply,
-    StatusRequest, read_fixed_str,
+    AL_ERROR_FLAG, AlState, Cia402State, ClockMode, NOT_IN_STEADY_STATE, ServiceNames,
+    StatusCommand, StatusReply, StatusRequest, read_fixed_str,
 };
 use rtmaster_shared::config::Config;
 use std::path::PathBuf;
@@ -90,10 +90,14 @@ pub fn render(r: &StatusReply) -> String {
     );
     s += &format!("log: {}\n", read_fixed_str(&r.log_path));
     s += &format!("rt: {}\n", read_fixed_str(&r.rt_settings));
-    s += &format!(
-        "RT thread page faults in the steady-state loop: {} minor, {} major\n",
-        r.rt_page_faults_minor, r.rt_page_faults_major
-    );
+    s += &if r.rt_page_faults_minor == NOT_IN_STEADY_STATE {
+        "RT thread page faults in the steady-state loop: not in the steady state yet\n".to_string()
+    } else {
+        format!(
+            "RT thread page faults in the steady-state loop: {} minor, {} major\n",
+            r.rt_page_faults_minor, r.rt_page_faults_major
+        )
+    };
     s += &format!(
         "{:<16} {:<12} {:<24} {:>6} {:>6} {:>6} {:>8} {:>6} {:>6} {:>8}\n",
         "joint", "AL", "CiA 402", "ALcode", "error", "miss", "missTot", "lost", "recov", "rejected"
@@ -138,6 +142,14 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
         StatusCommand::Status,
         Duration::from_secs(2),
     )?;
+    // `na` before the steady state: a script must not read "0 faults" into it.
+    let faults = |v: u64| {
+        if v == NOT_IN_STEADY_STATE {
+            "na".to_string()
+        } else {
+            v.to_string()
+        }
+    };
     if args.raw {
         println!(
             "pid={} phase={} cycle={} wkc_complete={} wkc_incomplete={} wkc_zero={} missed={} page_faults_minor={} page_faults_major={}",
@@ -148,8 +160,8 @@ pub fn status_main(args: StatusArgs) -> Result<(), String> {
             r.wkc_incomplete,
             r.wkc_zero,
             r.missed_deadlines,
-            r.rt_page_faults_minor,
-            r.rt_page_faults_major
+            faults(r.rt_page_faults_minor),
+            faults(r.rt_page_faults_major)
         );
         println!("rt={}", read_fixed_str(&r.rt_settings));
         for j in &r.joints[..r.joint_count as usize] {

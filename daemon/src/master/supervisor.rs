@@ -96,6 +96,10 @@ impl Systemd {
             self.ready = true;
             // The joint units are ordered after this one: they start only after READY=1.
             self.send(|n| n.ready());
+            // The loop starts now: set-up time before it is no stall.
+            if let Some(w) = self.watchdog.as_mut() {
+                w.restart(Instant::now());
+            }
             let text = format!(
                 "bus up, waiting for {} joints; rt: {}",
                 info.joint_count, info.rt_settings
@@ -119,8 +123,8 @@ impl Systemd {
             }
         }
         let tick = match self.watchdog.as_mut() {
-            Some(w) => w.tick(Instant::now()),
-            None => return,
+            Some(w) if self.ready => w.tick(Instant::now()),
+            _ => return,
         };
         if let Err(e) = tick
             && !self.warned
@@ -289,10 +293,12 @@ pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply 
         rt_settings: fixed_str(&info.rt_settings),
         ..Default::default()
     };
-    if let Some((minor, major)) = super::board::steady_state_faults(board) {
-        r.rt_page_faults_minor = minor;
-        r.rt_page_faults_major = major;
-    }
+    let (minor, major) = super::board::steady_state_faults(board).unwrap_or((
+        rtmaster_shared::bus::NOT_IN_STEADY_STATE,
+        rtmaster_shared::bus::NOT_IN_STEADY_STATE,
+    ));
+    r.rt_page_faults_minor = minor;
+    r.rt_page_faults_major = major;
     let emulator_rt = board
         .emulator_rt
         .lock()

@@ -26,7 +26,8 @@ pub use pdo::{
 };
 pub use physics::PhysicsState;
 pub use status::{
-    JointStatus, StatusCommand, StatusReply, StatusRequest, fixed_str, read_fixed_str,
+    JointStatus, NOT_IN_STEADY_STATE, StatusCommand, StatusReply, StatusRequest, fixed_str,
+    read_fixed_str,
 };
 pub use torque::{
     TorqueError, checked_torque_to_increments, increments_to_torque, torque_to_increments,

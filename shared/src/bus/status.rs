@@ -20,6 +20,9 @@ pub fn read_fixed_str(b: &[u8]) -> &str {
     std::str::from_utf8(&b[..end]).unwrap_or("?")
 }
 
+/// `rt_page_faults_*` before the steady-state loop has begun (or when unreadable).
+pub const NOT_IN_STEADY_STATE: u64 = u64::MAX;
+
 #[repr(u8)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StatusCommand {
@@ -116,8 +119,8 @@ pub struct StatusReply {
     pub log_path: [u8; 256],
     /// The RT thread's `RtReport` line (what the kernel reports in force).
     pub rt_settings: [u8; 256],
-    /// Page faults of the RT thread in the steady-state loop so far (from the arming cycle on;
-    /// 0 before it).
+    /// Page faults of the RT thread in the steady-state loop so far (from the arming cycle on);
+    /// [`NOT_IN_STEADY_STATE`] before it.
     pub rt_page_faults_minor: u64,
     pub rt_page_faults_major: u64,
     pub joints: [JointStatus; MAX_JOINTS],
