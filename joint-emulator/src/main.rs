@@ -123,3 +123,26 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::SlowReply;
+
+    #[test]
+    fn slow_reply_covers_count_frames_from_cycle() {
+        let s = SlowReply::parse("600:4:1500").unwrap();
+        assert_eq!(
+            s,
+            SlowReply {
+                first_cycle: 600,
+                count: 4,
+                delay_ns: 1_500_000
+            }
+        );
+        let covered: Vec<u64> = (590..610).filter(|&k| s.covers(k)).collect();
+        assert_eq!(covered, [600, 601, 602, 603]);
+        assert!(SlowReply::parse("600:4").is_err());
+        assert!(SlowReply::parse("600:4:1.5").is_err());
+        assert!(SlowReply::parse("a:4:1500").is_err());
+    }
+}

@@ -566,3 +566,35 @@ pub fn main(args: Args) -> Result<(), String> {
         (false, None) => Err("stopped before the trajectory completed".into()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn injection_flags_parse_and_resolve_in_loop_units() {
+        let cfg = Config::default_config();
+        let a = InjectArgs {
+            inject_stall: Some(parse_stall("300:5.5").unwrap()),
+            inject_nan: Some(parse_nan("100:2").unwrap()),
+        };
+        let i = a.resolve(&cfg).unwrap();
+        assert_eq!(
+            i.stall,
+            Some((300, 5 * cfg.cycle.period_ns + cfg.cycle.period_ns / 2))
+        );
+        assert_eq!(i.nan, Some((100, 2)));
+        assert!(parse_stall("300").is_err());
+        assert!(parse_stall("300:-1").is_err());
+        assert!(parse_stall("300:1:2").is_err());
+        assert!(parse_nan("100:x").is_err());
+        let beyond = InjectArgs {
+            inject_nan: Some(parse_nan(&format!("1:{}", cfg.joint_count())).unwrap()),
+            ..Default::default()
+        };
+        assert!(
+            beyond.resolve(&cfg).is_err(),
+            "a joint index beyond the configuration"
+        );
+    }
+}
