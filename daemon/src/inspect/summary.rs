@@ -361,6 +361,15 @@ pub fn render(s: &Summary) -> String {
             format!(" in gaps {:?}", s.gaps)
         }
     ));
+    if s.cycles_missing > 0 {
+        // A skipped deadline has no record by design; only the rest is data lost on the way to disk.
+        let skipped = s.missed_deadlines_total.min(s.cycles_missing);
+        line(format!(
+            "          of which {} skipped deadlines (no cycle ran: counted, never recorded) and {} lost records",
+            skipped,
+            s.cycles_missing - skipped
+        ));
+    }
     for (t, n) in &s.messages_per_topic {
         line(format!("topic     {t:<28} {n} messages"));
     }
