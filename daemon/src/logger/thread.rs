@@ -19,8 +19,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// How long the thread sleeps after draining: short enough that 5 s of queue is never at risk,
-/// long enough to batch a few cycles per wake-up.
-pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
+/// long enough to batch ~20 cycles per wake-up (each wake re-warms caches and the zstd context:
+/// 5 ms measured 16 µs of logger CPU per cycle, 20 ms 12 µs, on the shared 2-core VM).
+pub const POLL_INTERVAL: Duration = Duration::from_millis(20);
 /// Diagnostics period in record time.
 const DIAGNOSTICS_PERIOD_NS: u64 = 1_000_000_000;
 /// Deadline-miss messages allowed per second before the rest are summarised.
