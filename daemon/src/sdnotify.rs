@@ -12,9 +12,6 @@
 //! `@name` for an abstract socket). Without `NOTIFY_SOCKET` (not started by systemd) every function
 //! here is a no-op, so `rtmaster run` behaves the same from a shell.
 
-// Until `rtmaster run` (daemon/src/master/, another branch) calls these, only the tests use them.
-#![cfg_attr(not(test), allow(dead_code))]
-
 use std::io;
 use std::os::linux::net::SocketAddrExt;
 use std::os::unix::net::{SocketAddr, UnixDatagram};
@@ -143,7 +140,8 @@ pub struct Heartbeat {
 }
 
 impl Heartbeat {
-    /// A heartbeat at cycle 0.
+    /// A heartbeat at cycle 0 (the daemon's board uses `Default`; the tests name it).
+    #[cfg(test)]
     pub fn new() -> Heartbeat {
         Heartbeat::default()
     }
@@ -214,6 +212,15 @@ impl Watchdog {
         };
         let notifier = Notifier::from_env().map_err(|e| format!("{NOTIFY_SOCKET_ENV}: {e}"))?;
         Ok(notifier.map(|n| Watchdog::new(n, heartbeat, interval, now)))
+    }
+
+    /// Start the feeding schedule over at `now` from the heartbeat's current value: the daemon
+    /// calls it when the loop is about to run (READY=1), so the time spent setting up before the
+    /// first cycle is not reported as a stalled loop.
+    pub fn restart(&mut self, now: Instant) {
+        self.last_check = now;
+        self.last_cycle = self.heartbeat.cycle();
+        self.stalled = false;
     }
 
     /// How often the watchdog is fed.
@@ -366,6 +373,16 @@ mod tests {
             msgs,
             ["STATUS=RT loop stalled at cycle 3000: watchdog no longer fed"]
         );
+
+        // Set-up time is not a stall: restarted, the schedule counts from now.
+        let mut wd2 = Watchdog::new(
+            Notifier::connect(&systemd.path()).unwrap(),
+            heartbeat.clone(),
+            interval,
+            t0,
+        );
+        wd2.restart(now);
+        assert_eq!(wd2.tick(now + ms(999)).unwrap(), TickOutcome::NotDue);
 
         // The loop recovers: feeding resumes.
         heartbeat.beat(cycle + 1);
