@@ -132,7 +132,6 @@ fn killed_daemon_every_watchdog_turns_torque_off_and_the_next_start_runs() {
 /// The log of a SIGKILLed daemon has no footer; `rtmaster recover` turns it into a finished file
 /// that `inspect` reads as complete.
 #[test]
-#[ignore = "needs the MCAP logger in `rtmaster run` (branch rt; passes on a trial merge of rt)"]
 fn killed_daemon_log_is_recoverable() {
     let _serial = serial();
     let prefix = unique_prefix("rel_kill_log");
@@ -237,7 +236,6 @@ fn sigterm_and_sigint_bring_joints_to_safe_op_and_exit_zero() {
 
 /// SIGTERM finishes the log: `inspect` reports it complete (footer present).
 #[test]
-#[ignore = "needs the MCAP logger in `rtmaster run` (branch rt; passes on a trial merge of rt)"]
 fn sigterm_finishes_the_log() {
     let _serial = serial();
     let prefix = unique_prefix("rel_sigterm_log");

@@ -92,7 +92,6 @@ fn sim_log_disk_full_alarm_control_completes_file_readable() {
 /// `rtmaster run` with its log on a 2 MiB tmpfs: the run completes its trajectory, the alarm is
 /// raised, status keeps answering, what was written is readable.
 #[test]
-#[ignore = "needs the MCAP logger in `rtmaster run` (branch rt; passes on a trial merge of rt)"]
 fn run_log_disk_full_alarm_control_carries_on_file_readable() {
     let _serial = serial();
     let fs = Tmpfs::mount("rel_disk_run", "2m");

@@ -359,7 +359,6 @@ fn joint_with_other_encoder_bits_is_refused_at_preop() {
 /// JointLost event, the cycles with a miss in between, the others' quick stop and the rejoin —
 /// and no cycle missing from the log.
 #[test]
-#[ignore = "needs the MCAP logger in `rtmaster run` (branch rt; passes on a trial merge of rt)"]
 fn sigkilled_joint_measured_from_the_log() {
     let _serial = serial();
     let prefix = unique_prefix("rel_kill_log");

@@ -11,7 +11,6 @@ const NAN_AT: u64 = 300; // control cycle
 const JOINT: usize = 2; // r_ankle_pitch
 
 #[test]
-#[ignore = "needs --inject-nan (branch rt; passes on a trial merge of rt)"]
 fn nan_controller_output_turns_torque_off_and_is_logged_with_joint_and_value() {
     let _serial = serial();
     let prefix = unique_prefix("rel_nan");
