@@ -29,6 +29,26 @@ pub(super) fn configure_allocator(warnings: &mut Vec<String>) {
 
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: every mapped page now and later stays in RAM.
 pub(super) fn lock_all() -> Result<(), String> {
+    // Without CAP_IPC_LOCK (not root) the kernel accepts MCL_FUTURE under a finite RLIMIT_MEMLOCK and
+    // then fails every later mapping past the limit: the process would abort on its next large
+    // allocation instead of warning. Refuse up front in that case.
+    // SAFETY: geteuid has no preconditions; getrlimit writes into the struct we pass.
+    let euid = unsafe { libc::geteuid() };
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    if euid != 0
+        && unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0
+        && lim.rlim_cur != libc::RLIM_INFINITY
+    {
+        return Err(format!(
+            "RLIMIT_MEMLOCK is {} KiB and the process lacks CAP_IPC_LOCK: locking all future memory \
+             under it would make later allocations fail; not locking (LimitMEMLOCK=infinity in the \
+             unit, or `ulimit -l unlimited`)",
+            lim.rlim_cur / 1024
+        ));
+    }
     // SAFETY: mlockall takes flags only.
     let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
     if rc == 0 {
