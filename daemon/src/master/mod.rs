@@ -20,7 +20,7 @@ pub use cycle::Injections;
 use rtmaster_shared::bus::{ClockMode, ServiceNames};
 use rtmaster_shared::config::{Config, ControllerKind, ScenarioName};
 use rtmaster_shared::metrics::TrackingTable;
-use rtmaster_shared::record::{EventKind, EventRecord};
+use rtmaster_shared::record::EventKind;
 use rtmaster_shared::rt::{PageFaults, RtRequest};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -214,7 +214,7 @@ pub struct RunSummary {
     pub armed_cycles: u64,
     /// Table 1 from the logged control cycles (hook for the results table).
     pub table: TrackingTable,
-    pub events: Vec<EventRecord>,
+    pub events: sink::EventTally,
     pub log_path: String,
     /// The RT thread's `RtReport` line.
     pub rt_settings: String,
@@ -225,7 +225,7 @@ pub struct RunSummary {
 
 impl RunSummary {
     pub fn count(&self, kind: EventKind) -> usize {
-        self.events.iter().filter(|e| e.kind == kind).count()
+        self.events.counts.get(&(kind as u16)).copied().unwrap_or(0) as usize
     }
 
     pub fn render_timing(&self) -> String {
@@ -298,7 +298,7 @@ impl RunSummary {
     /// The warning and error events, one line each (what a test or an operator greps for).
     pub fn render_events(&self) -> String {
         let mut s = String::new();
-        for e in &self.events {
+        for e in &self.events.kept {
             if (e.level as u8) < rtmaster_shared::record::EventLevel::Warn as u8 {
                 continue;
             }
@@ -310,6 +310,12 @@ impl RunSummary {
             s += &format!(
                 "event: cycle={} kind={:?} joint={joint} value={} value2={}\n",
                 e.cycle, e.kind, e.value, e.value2
+            );
+        }
+        if self.events.not_kept > 0 {
+            s += &format!(
+                "event: {} more events not kept in memory (all are in the log's /rosout)\n",
+                self.events.not_kept
             );
         }
         s

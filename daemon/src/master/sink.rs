@@ -83,10 +83,34 @@ impl LogSink for Sink {
     }
 }
 
+/// Most events kept in memory for the end-of-run summary; the log holds them all. Without a bound a
+/// long run on a VM that misses deadlines grows by every DeadlineMissed event (≈ 2 KiB/s measured).
+pub const MAX_KEPT_EVENTS: usize = 2000;
+
+/// The events of a run as the summary needs them: the first `MAX_KEPT_EVENTS` in full, a count of
+/// every kind.
+#[derive(Debug, Default, Clone)]
+pub struct EventTally {
+    pub kept: Vec<EventRecord>,
+    pub counts: std::collections::BTreeMap<u16, u64>,
+    pub not_kept: u64,
+}
+
+impl EventTally {
+    pub fn record(&mut self, e: &EventRecord) {
+        *self.counts.entry(e.kind as u16).or_insert(0) += 1;
+        if self.kept.len() < MAX_KEPT_EVENTS {
+            self.kept.push(*e);
+        } else {
+            self.not_kept += 1;
+        }
+    }
+}
+
 /// What the log side learned by the end of the run.
 pub struct DrainResult {
     pub table: TrackingTable,
-    pub events: Vec<EventRecord>,
+    pub events: EventTally,
     pub trace_error: Option<String>,
     pub log_error: Option<String>,
     /// The MCAP files written (empty without the logger).
@@ -104,7 +128,7 @@ pub struct Observer {
     total_control_cycles: u64,
     acc: TrackingAccumulator,
     names: Vec<String>,
-    events: Vec<EventRecord>,
+    events: EventTally,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     trace_error: Option<String>,
 }
@@ -142,14 +166,14 @@ impl Observer {
             total_control_cycles,
             acc: TrackingAccumulator::new(cfg.period_s(), names.len()),
             names,
-            events: Vec::new(),
+            events: EventTally::default(),
             csv: w,
             trace_error,
         }
     }
 
     fn on_event(&mut self, e: &EventRecord) {
-        self.events.push(*e);
+        self.events.record(e);
     }
 
     fn on_cycle(&mut self, r: &CycleRecord) {
@@ -190,7 +214,7 @@ impl Observer {
         }
     }
 
-    fn finish(self) -> (TrackingTable, Vec<EventRecord>, Option<String>) {
+    fn finish(self) -> (TrackingTable, EventTally, Option<String>) {
         let Observer {
             acc,
             names,
@@ -338,4 +362,32 @@ pub fn start(
         })
         .map_err(|e| format!("spawn log drain: {e}"))?;
     Ok((sink, Drain::Queue(thread), "disabled".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rtmaster_shared::record::{EventKind, EventLevel, NO_JOINT};
+
+    #[test]
+    fn event_tally_is_bounded_and_counts_every_event() {
+        let mut t = EventTally::default();
+        let e = |kind| EventRecord {
+            cycle: 1,
+            scheduled_ns: 0,
+            level: EventLevel::Warn,
+            kind,
+            joint: NO_JOINT,
+            value: 1.0,
+            value2: 0.0,
+        };
+        for _ in 0..MAX_KEPT_EVENTS + 7 {
+            t.record(&e(EventKind::DeadlineMissed));
+        }
+        t.record(&e(EventKind::JointLost));
+        assert_eq!(t.kept.len(), MAX_KEPT_EVENTS);
+        assert_eq!(t.not_kept, 8);
+        assert_eq!(t.counts[&(EventKind::DeadlineMissed as u16)], MAX_KEPT_EVENTS as u64 + 7);
+        assert_eq!(t.counts[&(EventKind::JointLost as u16)], 1);
+    }
 }
