@@ -332,10 +332,14 @@ fn identity_mismatch(field: &str, edit: (&str, &str)) {
         .filter(|&i| i != victim && max_al[i] == AlState::Op as u8)
         .count();
     eprintln!(
-        "MEASURED identity {field}: refused; victim reached AL {victim_al}; {others_in_op} of the other {} joints reached AL OP (switched on, torque never enabled)",
+        "MEASURED identity {field}: refused; victim reached AL {victim_al}; {others_in_op} of the other {} joints reached AL OP",
         joints.len() - 1
     );
     assert!(!enabled, "no joint was ever in operation enabled");
+    assert_eq!(
+        others_in_op, 0,
+        "no other joint is started into OP: {max_al:?}"
+    );
     assert!(
         max_al[victim] < AlState::SafeOp as u8,
         "the mismatching joint stays below SAFE-OP: {max_al:?}"

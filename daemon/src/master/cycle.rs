@@ -523,6 +523,16 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             leg_index: 0,
             _pad: [0; 6],
         };
+        // Start-up: OP only once every joint's identity passed; a refused one keeps everyone out.
+        // After the control phase began, a rejoining joint is checked on its own at PRE-OP.
+        let mut any_mismatch = false;
+        let mut all_ok = true;
+        for j in 0..n {
+            let id = board.joints[j].identity.load(Relaxed);
+            any_mismatch |= id == identity::MISMATCH;
+            all_ok &= id == identity::OK;
+        }
+        let may_enter_op = !any_mismatch && (all_ok || k0.is_some());
         for leg in 0..legs {
             let f = &mut frames[leg];
             f.header = FrameHeader {
@@ -532,7 +542,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             for s in 0..JOINTS_PER_LEG {
                 let j = leg * JOINTS_PER_LEG + s;
                 let id = board.joints[j].identity.load(Relaxed);
-                let (controlword, al) = tracks[j].command(wants[j], id);
+                let (controlword, al) = tracks[j].command(wants[j], id, may_enter_op);
                 f.joints[s] = RxPdo {
                     cycle: k,
                     sync_time_ns,

@@ -109,14 +109,16 @@ impl JointTrack {
             && self.cia() == Cia402State::OperationEnabled
     }
 
-    /// (controlword, AL control) for this cycle. `identity_state`: the supervisor's mailbox check.
-    pub fn command(&mut self, want: Want, identity_state: u8) -> (u16, u8) {
-        let (c, al) = self.command_inner(want, identity_state);
+    /// (controlword, AL control) for this cycle. `identity_state`: the supervisor's mailbox check of
+    /// this joint; `may_enter_op`: false while the bus is still being identified at start-up (or a
+    /// joint's identity was refused), so no joint goes SAFE-OP → OP before every joint has passed.
+    pub fn command(&mut self, want: Want, identity_state: u8, may_enter_op: bool) -> (u16, u8) {
+        let (c, al) = self.command_inner(want, identity_state, may_enter_op);
         self.last_cw = c;
         (c, al)
     }
 
-    fn command_inner(&self, want: Want, identity_state: u8) -> (u16, u8) {
+    fn command_inner(&self, want: Want, identity_state: u8, may_enter_op: bool) -> (u16, u8) {
         if want == Want::Init || self.last.is_none() {
             return (cw::DISABLE_VOLTAGE, AlState::Init as u8 | AL_ACK_FLAG);
         }
@@ -137,7 +139,8 @@ impl JointTrack {
                 (cw::DISABLE_VOLTAGE, AlState::SafeOp as u8)
             }
             AlState::PreOp => (cw::DISABLE_VOLTAGE, AlState::PreOp as u8),
-            AlState::SafeOp => (cw::DISABLE_VOLTAGE, AlState::Op as u8),
+            AlState::SafeOp if may_enter_op => (cw::DISABLE_VOLTAGE, AlState::Op as u8),
+            AlState::SafeOp => (cw::DISABLE_VOLTAGE, AlState::SafeOp as u8),
             AlState::Op => (self.cia_command(want), AlState::Op as u8),
         }
     }
@@ -192,7 +195,7 @@ mod tests {
                    k0: u64,
                    n: u64| {
             for k in k0..k0 + n {
-                let (c, a) = t.command(want, identity::OK);
+                let (c, a) = t.command(want, identity::OK, true);
                 al.request(a);
                 if al.process_data_active() {
                     cia.apply(c);
@@ -239,16 +242,37 @@ mod tests {
         };
         t.observe(Some(&r), 1, Some(0), 3);
         assert_eq!(
-            t.command(Want::Ready, identity::REQUESTED).1,
+            t.command(Want::Ready, identity::REQUESTED, true).1,
             AlState::PreOp as u8
         );
         assert_eq!(
-            t.command(Want::Ready, identity::MISMATCH).1,
+            t.command(Want::Ready, identity::MISMATCH, true).1,
             AlState::PreOp as u8
         );
         assert_eq!(
-            t.command(Want::Ready, identity::OK).1,
+            t.command(Want::Ready, identity::OK, true).1,
             AlState::SafeOp as u8
+        );
+    }
+
+    #[test]
+    fn safeop_waits_until_op_is_allowed() {
+        let mut t = JointTrack::default();
+        let r = JointReply {
+            tx: TxPdo {
+                al_state: AlState::SafeOp as u8,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        t.observe(Some(&r), 1, Some(0), 3);
+        assert_eq!(
+            t.command(Want::Ready, identity::OK, false).1,
+            AlState::SafeOp as u8
+        );
+        assert_eq!(
+            t.command(Want::Ready, identity::OK, true).1,
+            AlState::Op as u8
         );
     }
 

@@ -387,7 +387,10 @@ mod tests {
         t.record(&e(EventKind::JointLost));
         assert_eq!(t.kept.len(), MAX_KEPT_EVENTS);
         assert_eq!(t.not_kept, 8);
-        assert_eq!(t.counts[&(EventKind::DeadlineMissed as u16)], MAX_KEPT_EVENTS as u64 + 7);
+        assert_eq!(
+            t.counts[&(EventKind::DeadlineMissed as u16)],
+            MAX_KEPT_EVENTS as u64 + 7
+        );
         assert_eq!(t.counts[&(EventKind::JointLost as u16)], 1);
     }
 }
