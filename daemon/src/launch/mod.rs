@@ -6,6 +6,7 @@ mod children;
 use crate::master::{self, ClockArg, ControllerArg, InjectArgs, ScenarioArg};
 use children::Children;
 use rtmaster_shared::bus::ServiceNames;
+use rtmaster_shared::record::EventKind;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering::Relaxed;
@@ -164,14 +165,19 @@ pub fn main(args: Args) -> Result<(), String> {
     let summary = running.wait();
     children.stop_all();
     println!("{}", summary.render_timing());
-    println!(
-        "{}",
-        summary.table.render(&format!(
-            "Tracking ({}, {} clock)",
-            kind.as_str(),
-            clock.as_str()
-        ))
-    );
+    if summary.count(EventKind::ControllerFault) > 0 {
+        // As `sim` does for divergence: numbers from a run that ended in a fault are not results.
+        println!("Tracking: no table, the run ended in a controller fault (see the events below).");
+    } else {
+        println!(
+            "{}",
+            summary.table.render(&format!(
+                "Tracking ({}, {} clock)",
+                kind.as_str(),
+                clock.as_str()
+            ))
+        );
+    }
     print!("{}", summary.render_events());
     let emulator_rt = board
         .emulator_rt
