@@ -1,12 +1,13 @@
 //! The emulator's ports and its loop: sleep on the frame event, answer, repeat.
 
 use crate::joint::Joint;
-use crate::{JointSpec, SlowReply, signals};
+use crate::{JointSpec, SlowReply};
 use iceoryx2::prelude::*;
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::wait::{self, FdWait};
 use rtmaster_shared::bus::{Identity, LegFrame, MailboxResponse, ServiceNames, mailbox_abort};
 use rtmaster_shared::config::Config;
+use rtmaster_shared::rt::signals;
 use std::time::Duration;
 
 /// Idle wake-up (no master yet, or between frames): serve the mailbox and see signals.

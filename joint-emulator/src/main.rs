@@ -9,7 +9,6 @@ mod bus_io;
 mod drive;
 mod joint;
 mod replica;
-mod signals;
 
 use clap::Parser;
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
@@ -97,7 +96,7 @@ fn run(args: Args) -> Result<(), String> {
         in_leg,
         bus_index: leg * JOINTS_PER_LEG + in_leg,
     };
-    signals::install_signal_handlers();
+    rtmaster_shared::rt::signals::install_signal_handlers();
     // The whole emulator is one thread: its loop is the thread that asks for FIFO and pinning.
     let report =
         rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::emulator(&cfg.realtime));

@@ -528,3 +528,44 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|p| p.into_inner())
 }
+
+/// The topics the Python reader test compares with `inspect --csv`.
+pub const PYTHON_CHECKED_TOPICS: [&str; 4] = [
+    "/joint_states",
+    "/rtmaster/controller_state",
+    "/rtmaster/cycle_timing",
+    "/rosout",
+];
+
+/// Export every checked topic of `file` with `rtmaster inspect --csv` into `csv_dir`, then run
+/// tests/python/test_mcap_python.py (pytest, `mcap` + `mcap-ros2-support`) on the file: every message
+/// decodes, one per cycle on per-cycle topics, values equal rtmaster's own decoder's.
+pub fn python_reader_check(file: &Path, csv_dir: &Path, cycles: u32, miss_flood: u32) {
+    let run = |cmd: &mut Command| {
+        let out = cmd.output().expect("spawn");
+        assert!(
+            out.status.success(),
+            "{cmd:?} failed:\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    std::fs::create_dir_all(csv_dir).unwrap();
+    for topic in PYTHON_CHECKED_TOPICS {
+        let name = format!("{}.csv", topic.trim_start_matches('/').replace('/', "_"));
+        run(Command::new(rtmaster_bin())
+            .arg("inspect")
+            .arg(file)
+            .arg("--csv")
+            .arg(csv_dir.join(name))
+            .args(["--topic", topic]));
+    }
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/test_mcap_python.py");
+    run(Command::new("python3")
+        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg(&script)
+        .env("RTMASTER_MCAP", file)
+        .env("RTMASTER_CSV_DIR", csv_dir)
+        .env("RTMASTER_CYCLES", cycles.to_string())
+        .env("RTMASTER_MISS_FLOOD", miss_flood.to_string()));
+}

@@ -2,8 +2,7 @@
 //! written log and rtmaster's own CSV export of it. Needs `python3 -m pip install mcap
 //! mcap-ros2-support pytest` (.ci/run installs them); missing modules fail the test.
 
-use rtmaster_system_tests::{rtmaster_bin, temp_dir};
-use std::path::PathBuf;
+use rtmaster_system_tests::{python_reader_check, rtmaster_bin, temp_dir};
 use std::process::Command;
 
 const CYCLES: u32 = 3_000;
@@ -33,29 +32,6 @@ fn python_readers_decode_every_message_and_agree_with_inspect_csv() {
         .arg("--dir")
         .arg(&dir));
     let file = dir.join("py").join("py_0.mcap");
-    let csv_dir = dir.join("csv");
-    std::fs::create_dir_all(&csv_dir).unwrap();
-    for topic in [
-        "/joint_states",
-        "/rtmaster/controller_state",
-        "/rtmaster/cycle_timing",
-        "/rosout",
-    ] {
-        let name = format!("{}.csv", topic.trim_start_matches('/').replace('/', "_"));
-        run(Command::new(rtmaster_bin())
-            .arg("inspect")
-            .arg(&file)
-            .arg("--csv")
-            .arg(csv_dir.join(name))
-            .args(["--topic", topic]));
-    }
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/test_mcap_python.py");
-    run(Command::new("python3")
-        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
-        .arg(&script)
-        .env("RTMASTER_MCAP", &file)
-        .env("RTMASTER_CSV_DIR", &csv_dir)
-        .env("RTMASTER_CYCLES", CYCLES.to_string())
-        .env("RTMASTER_MISS_FLOOD", MISS_FLOOD.to_string()));
+    python_reader_check(&file, &dir.join("csv"), CYCLES, MISS_FLOOD);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -2,7 +2,7 @@
 //! per-cycle topic, an independent Python reader decodes all of it, and `inspect` computes the same
 //! Table 1 from the log as `sim` printed from memory — exactly, as f64.
 
-use rtmaster_system_tests::{rtmaster_bin, temp_dir};
+use rtmaster_system_tests::{python_reader_check, rtmaster_bin, temp_dir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -61,29 +61,6 @@ fn sim_log_is_complete_decodes_in_python_and_inspect_equals_sim() {
         .unwrap()
         .unwrap()
         .path();
-    let csv_dir = dir.join("csv");
-    std::fs::create_dir_all(&csv_dir).unwrap();
-    for topic in [
-        "/joint_states",
-        "/rtmaster/controller_state",
-        "/rtmaster/cycle_timing",
-        "/rosout",
-    ] {
-        let name = format!("{}.csv", topic.trim_start_matches('/').replace('/', "_"));
-        run(Command::new(rtmaster_bin())
-            .arg("inspect")
-            .arg(&file)
-            .arg("--csv")
-            .arg(csv_dir.join(name))
-            .args(["--topic", topic]));
-    }
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/test_mcap_python.py");
-    run(Command::new("python3")
-        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
-        .arg(&script)
-        .env("RTMASTER_MCAP", &file)
-        .env("RTMASTER_CSV_DIR", &csv_dir)
-        .env("RTMASTER_CYCLES", "24000")
-        .env("RTMASTER_MISS_FLOOD", "0"));
+    python_reader_check(&file, &dir.join("csv"), 24_000, 0);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -358,7 +358,9 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 id.store(identity::REQUESTED, Relaxed);
             }
         }
-        if stop_at.is_none() && (board.stop_requested() || super::signals::signalled()) {
+        if stop_at.is_none()
+            && (board.stop_requested() || rtmaster_shared::rt::signals::stop_requested())
+        {
             stop_at = Some(k + SHUTDOWN_CYCLES);
             board.phase.store(phase::STOPPING, Relaxed);
         }

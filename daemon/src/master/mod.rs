@@ -9,7 +9,7 @@ pub mod client;
 mod cycle;
 mod joints;
 mod ports;
-mod signals;
+
 mod sink;
 mod supervisor;
 
@@ -389,7 +389,7 @@ pub fn start(
     csv: Option<PathBuf>,
     inject: Injections,
 ) -> Result<Running, String> {
-    signals::install_signal_handlers();
+    rtmaster_shared::rt::signals::install_signal_handlers();
     let board = Arc::new(Board::default());
     let id = master_id();
     board.master_id.store(id, Relaxed);

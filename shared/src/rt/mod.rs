@@ -16,6 +16,7 @@ mod memory;
 mod report;
 mod request;
 mod sched;
+pub mod signals;
 mod slack;
 #[cfg(test)]
 mod tests;
