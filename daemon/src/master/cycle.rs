@@ -147,6 +147,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut torque_on = [false; MAX_JOINTS];
     let mut in_control = [false; MAX_JOINTS];
     let mut counts = [0i32; MAX_JOINTS];
+    let mut identified_once = [false; MAX_JOINTS];
     // Whether each joint's count was refreshed by a reply this cycle (a stale one holds its torque).
     let mut fresh = [false; MAX_JOINTS];
     let mut torque = [0.0f64; MAX_JOINTS];
@@ -525,16 +526,18 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             leg_index: 0,
             _pad: [0; 6],
         };
-        // Start-up: OP only once every joint's identity passed; a refused one keeps everyone out.
-        // After the control phase began, a rejoining joint is checked on its own at PRE-OP.
+        // Start-up: OP only once every joint's identity has passed (at least once: a joint lost and
+        // recovered without leaving SAFE-OP/OP keeps "unknown" until it is back in PRE-OP); a refused
+        // one keeps everyone out. After the control phase began, a rejoining joint is checked on its
+        // own at PRE-OP.
         let mut any_mismatch = false;
-        let mut all_ok = true;
         for j in 0..n {
             let id = board.joints[j].identity.load(Relaxed);
             any_mismatch |= id == identity::MISMATCH;
-            all_ok &= id == identity::OK;
+            identified_once[j] |= id == identity::OK;
         }
-        let may_enter_op = !any_mismatch && (all_ok || k0.is_some());
+        let may_enter_op =
+            !any_mismatch && (k0.is_some() || identified_once[..n].iter().all(|&b| b));
         for leg in 0..legs {
             let f = &mut frames[leg];
             f.header = FrameHeader {
