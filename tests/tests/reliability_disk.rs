@@ -82,6 +82,12 @@ fn sim_log_disk_full_alarm_control_completes_file_readable() {
         st.code()
     );
     assert!(alarm.is_some(), "the logger raises an alarm: {err}");
+    assert!(
+        alarm
+            .as_deref()
+            .is_some_and(|a| a.contains("the disk is full")),
+        "the alarm names the cause: {alarm:?}"
+    );
     assert!(cycles < 60_000, "the disk really filled");
     assert!(
         out.contains("st-tdc") || err.contains("finishing the log"),

@@ -158,7 +158,19 @@ impl Logger {
         self.shared.failed.load(Ordering::Acquire)
     }
 
-    fn fail(&mut self, message: String) {
+    fn fail(&mut self, mut message: String) {
+        // The mcap/zstd writers wrap the io::Error and lose ENOSPC: say how full the disk is.
+        if let Some(free_kib) = free_space_kib(&self.settings.session_dir) {
+            message.push_str(&format!(
+                " (free space in {}: {free_kib} KiB{})",
+                self.settings.session_dir.display(),
+                if free_kib < 1024 {
+                    ": the disk is full"
+                } else {
+                    ""
+                }
+            ));
+        }
         eprintln!("rtmaster: ALARM: logging stopped: {message}");
         *self.shared.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(message);
         self.shared.failed.store(true, Ordering::Release);
@@ -425,4 +437,16 @@ pub fn controller_name(code: u8) -> &'static str {
         1 => "st-tdc",
         _ => "unknown",
     }
+}
+
+/// Space available to unprivileged writers on the file system holding `dir`, KiB.
+fn free_space_kib(dir: &std::path::Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    // SAFETY: statvfs writes into the zeroed struct we pass; the path is NUL-terminated.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut st) } != 0 {
+        return None;
+    }
+    Some(st.f_bavail as u64 * st.f_frsize as u64 / 1024)
 }
