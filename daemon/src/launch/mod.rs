@@ -3,7 +3,7 @@
 
 mod children;
 
-use crate::master::{self, ClockArg, ControllerArg, InjectArgs, ScenarioArg};
+use crate::master;
 use children::Children;
 use rtmaster_shared::bus::ServiceNames;
 use rtmaster_shared::record::EventKind;
@@ -14,31 +14,12 @@ use std::time::{Duration, Instant};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Controller (default: `controller.kind`, ST-TDC).
-    #[arg(long, value_enum)]
-    pub controller: Option<ControllerArg>,
-    #[arg(long, value_enum, default_value = "realtime")]
-    pub clock: ClockArg,
-    /// Trajectory time, s (default: `cycle.duration_s`, 24 s).
-    #[arg(long)]
-    pub duration: Option<f64>,
-    #[arg(long, value_enum)]
-    pub scenario: Option<ScenarioArg>,
-    /// Service prefix (default: `bus.service_prefix`); runs side by side need different ones.
-    #[arg(long)]
-    pub prefix: Option<String>,
-    #[arg(long, value_name = "DIR")]
-    pub log_dir: Option<PathBuf>,
-    /// Write the control cycles' trace in the format of `rtmaster sim --csv`.
-    #[arg(long, value_name = "FILE")]
-    pub csv: Option<PathBuf>,
+    /// Everything `rtmaster run` takes: the daemon runs in this process.
+    #[command(flatten)]
+    pub run: master::Args,
     /// The joint-emulator binary (default: next to this executable).
     #[arg(long, value_name = "FILE")]
     pub emulator: Option<PathBuf>,
-    #[command(flatten)]
-    pub inject: InjectArgs,
     /// `JOINT_NAME:CYCLE:COUNT:DELAY_US`: passed to that joint's emulator as
     /// `--inject-slow-reply CYCLE:COUNT:DELAY_US` (repeatable; docs/performance.md).
     #[arg(long, value_name = "JOINT_NAME:CYCLE:COUNT:DELAY_US", hide = true)]
@@ -93,25 +74,14 @@ fn emulator_path(given: Option<PathBuf>) -> Result<PathBuf, String> {
 }
 
 pub fn main(args: Args) -> Result<(), String> {
-    let run_args = master::Args {
-        config: args.config.clone(),
-        controller: args.controller,
-        clock: args.clock,
-        duration: args.duration,
-        scenario: args.scenario,
-        prefix: args.prefix.clone(),
-        log_dir: args.log_dir.clone(),
-        csv: args.csv.clone(),
-        inject: args.inject.clone(),
-    };
-    let (cfg, kind, clock) = run_args.configure()?;
-    let inject = args.inject.resolve(&cfg)?;
+    let (cfg, kind, clock) = args.run.configure()?;
+    let inject = args.run.inject.resolve(&cfg)?;
     let emulator = emulator_path(args.emulator)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
     let total = cfg.cycle_count();
     let slow = slow_replies(&args.inject_slow_reply, &joints)?;
-    let running = master::start(cfg, kind, clock, args.csv, inject)?;
+    let running = master::start(cfg, kind, clock, args.run.csv, inject)?;
     let board = running.board.clone();
     let start = Instant::now();
     while !board.bus_ready.load(Relaxed) && !running.is_finished() {
@@ -124,9 +94,14 @@ pub fn main(args: Args) -> Result<(), String> {
                 .get(j)
                 .map(|a| vec!["--inject-slow-reply".to_string(), a.clone()])
                 .unwrap_or_default();
-            if let Err(e) =
-                children.spawn(&emulator, j, index, args.config.as_deref(), &prefix, &extra)
-            {
+            if let Err(e) = children.spawn(
+                &emulator,
+                j,
+                index,
+                args.run.config.as_deref(),
+                &prefix,
+                &extra,
+            ) {
                 board.stop.store(true, Relaxed);
                 let _ = running.wait();
                 children.stop_all();

@@ -44,6 +44,15 @@ pub enum ScenarioArg {
     Upright,
 }
 
+impl From<ScenarioArg> for ScenarioName {
+    fn from(s: ScenarioArg) -> Self {
+        match s {
+            ScenarioArg::Paper => ScenarioName::Paper,
+            ScenarioArg::Upright => ScenarioName::Upright,
+        }
+    }
+}
+
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
     /// Configuration file (default: the built-in one).
@@ -158,10 +167,7 @@ impl Args {
     pub fn configure(&self) -> Result<(Config, ControllerKind, ClockMode), String> {
         let mut cfg = Config::load_or_default(self.config.as_deref()).map_err(|e| e.to_string())?;
         if let Some(s) = self.scenario {
-            cfg = cfg.with_scenario(match s {
-                ScenarioArg::Paper => ScenarioName::Paper,
-                ScenarioArg::Upright => ScenarioName::Upright,
-            });
+            cfg = cfg.with_scenario(s.into());
         }
         if let Some(d) = self.duration {
             if !(d > 0.0 && d.is_finite()) {

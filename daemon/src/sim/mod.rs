@@ -11,7 +11,8 @@ pub use divergence::DivergenceCheck;
 pub use run::{SimOutcome, simulate, simulate_with_delay};
 
 use crate::logger::{self, RunInfo};
-use rtmaster_shared::config::{Config, ControllerKind, GainLaw, ScenarioName, SlidingUnit};
+pub use crate::master::ScenarioArg;
+use rtmaster_shared::config::{Config, ControllerKind, GainLaw, SlidingUnit};
 use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -63,24 +64,9 @@ pub struct Args {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScenarioArg {
-    Paper,
-    Upright,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum UnitArg {
     Rad,
     Deg,
-}
-
-impl From<ScenarioArg> for ScenarioName {
-    fn from(s: ScenarioArg) -> Self {
-        match s {
-            ScenarioArg::Paper => ScenarioName::Paper,
-            ScenarioArg::Upright => ScenarioName::Upright,
-        }
-    }
 }
 
 /// The configuration a sim run uses: file or default, then the command line's overrides, validated.
