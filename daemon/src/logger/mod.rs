@@ -176,6 +176,8 @@ impl LoggerHandle {
     /// producer's last push.
     pub fn finish(self) -> Result<LogSummary, String> {
         self.shared.stop.store(true, Ordering::Release);
+        // It may be asleep until its next flush: wake it so the stop takes effect now.
+        self.thread.thread().unpark();
         self.thread
             .join()
             .map_err(|_| "logger thread panicked".to_string())?

@@ -6,8 +6,9 @@
 
 use crossbeam::queue::ArrayQueue;
 use rtmaster_shared::record::{CycleRecord, EventRecord};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::thread::Thread;
 use std::time::Duration;
 
 /// Shared between the producer(s) and the logger thread.
@@ -19,6 +20,9 @@ pub(crate) struct Queues {
     pub event_drops: AtomicU64,
     /// Set by the logger thread when it stops writing for good (error or finish).
     pub closed: AtomicBool,
+    /// The logger thread, set when it starts: a waiting producer (never the RT thread) wakes it
+    /// on a full queue instead of waiting for its next flush.
+    pub logger: OnceLock<Thread>,
 }
 
 impl Queues {
@@ -30,6 +34,7 @@ impl Queues {
             cycle_drops: AtomicU64::new(0),
             event_drops: AtomicU64::new(0),
             closed: AtomicBool::new(false),
+            logger: OnceLock::new(),
         };
         while q.cycles.push(CycleRecord::default()).is_ok() {}
         while q.cycles.pop().is_some() {}
@@ -45,6 +50,14 @@ impl Queues {
         while q.events.push(blank).is_ok() {}
         while q.events.pop().is_some() {}
         q
+    }
+
+    /// A full queue and a producer that may wait: wake the logger, then give it a moment.
+    fn wake_logger_and_wait(&self) {
+        if let Some(t) = self.logger.get() {
+            t.unpark();
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
 }
 
@@ -87,7 +100,7 @@ impl LogProducer {
                 self.queues.cycle_drops.fetch_add(1, Ordering::Relaxed);
                 return false;
             }
-            std::thread::sleep(Duration::from_millis(1));
+            self.queues.wake_logger_and_wait();
         }
     }
 
@@ -101,7 +114,7 @@ impl LogProducer {
                 self.queues.event_drops.fetch_add(1, Ordering::Relaxed);
                 return false;
             }
-            std::thread::sleep(Duration::from_millis(1));
+            self.queues.wake_logger_and_wait();
         }
     }
 

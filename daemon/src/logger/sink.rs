@@ -69,12 +69,19 @@ pub fn file_path(session_dir: &Path, session: &str, index: usize) -> PathBuf {
     session_dir.join(format!("{session}_{index}.mcap"))
 }
 
+/// The level as the mcap crate's `u32`: it casts it back to `i32` for zstd (`as`, a bit-for-bit
+/// reinterpretation), so a negative level (zstd's fast levels) passes through unchanged. The
+/// test `a_negative_zstd_level_reaches_zstd` fails if a future mcap clamps it instead.
+pub fn mcap_compression_level(zstd_level: i32) -> u32 {
+    zstd_level as u32
+}
+
 pub fn write_options(zstd_level: i32) -> WriteOptions {
     WriteOptions::new()
         .profile("ros2")
         .library(concat!("rtmaster ", env!("CARGO_PKG_VERSION")))
         .compression(Some(Compression::Zstd))
-        .compression_level(zstd_level.max(0) as u32)
+        .compression_level(mcap_compression_level(zstd_level))
         // The default is one zstd worker per core; those threads would float onto the RT core.
         .compression_threads(0)
         .chunk_size(Some(1 << 20))
@@ -194,5 +201,59 @@ impl McapFile {
             .map_err(|e| err(&self.path, "flush", e.error()))?;
         file.sync_all().map_err(|e| err(&self.path, "fsync", e))?;
         Ok(self.size.load(Ordering::Relaxed))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Cursor;
+
+    /// Writes 3000 messages of names and slowly varying numbers (like a control log) at `level`; returns
+    /// the file and the total compressed size of its chunks.
+    fn write_at(level: i32) -> (Vec<u8>, u64) {
+        let mut w = write_options(level)
+            .create(Cursor::new(Vec::new()))
+            .unwrap();
+        let sid = w.add_schema("t", "ros2msg", b"float64[] x").unwrap();
+        let ch = w.add_channel(sid, "/t", "cdr", &BTreeMap::new()).unwrap();
+        for k in 0..3000u32 {
+            let data: Vec<u8> = (0..32)
+                .map(|j| format!("joint_{j}={:.2};", (k as f64 * 1e-3 + j as f64).sin()))
+                .flat_map(String::into_bytes)
+                .collect();
+            let header = MessageHeader {
+                channel_id: ch,
+                sequence: k,
+                log_time: k as u64,
+                publish_time: k as u64,
+            };
+            w.write_to_known_channel(&header, &data).unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = w.into_inner().into_inner();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let compressed = summary
+            .chunk_indexes
+            .iter()
+            .map(|c| c.compressed_size)
+            .sum();
+        (bytes, compressed)
+    }
+
+    #[test]
+    fn a_negative_zstd_level_reaches_zstd() {
+        let (file_1, size_1) = write_at(1);
+        let (file_fast, size_fast) = write_at(-20);
+        // zstd's fast levels trade ratio for speed: if the level were clamped to 0 or 1 the
+        // chunks would be the same size or smaller.
+        assert!(
+            size_fast > size_1 * 11 / 10,
+            "level -20 gave {size_fast} B, level 1 {size_1} B: the negative level did not reach zstd"
+        );
+        for file in [&file_1, &file_fast] {
+            let n = mcap::MessageStream::new(file).unwrap().count();
+            assert_eq!(n, 3000, "every message reads back");
+        }
     }
 }

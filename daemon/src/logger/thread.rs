@@ -1,8 +1,9 @@
 //! The logger thread's loop: drain both queues, encode, write, flush on time, rotate, report.
 //!
-//! It polls and sleeps instead of blocking on a channel so the producer never has to wake it
-//! (a wake is a futex syscall on the RT thread). Any write error ends writing for good with an
-//! alarm; the queues then fill and the producer counts drops, but never waits.
+//! It sleeps on a timer instead of blocking on a channel so the producer never has to wake it
+//! (a wake is a futex syscall on the RT thread). It wakes once per flush period: drains what
+//! queued since, writes it, flushes. Any write error ends writing for good with an alarm; the
+//! queues then fill and the producer counts drops, but never waits.
 
 use super::events::{self, RateLimit, Verdict};
 use super::producer::Queues;
@@ -18,10 +19,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// How long the thread sleeps after draining: short enough that 5 s of queue is never at risk,
-/// long enough to batch ~20 cycles per wake-up (each wake re-warms caches and the zstd context:
-/// 5 ms measured 16 µs of logger CPU per cycle, 20 ms 12 µs, on the shared 2-core VM).
-pub const POLL_INTERVAL: Duration = Duration::from_millis(20);
+/// Longest sleep between drains, whatever the flush interval. The thread normally sleeps until
+/// the next flush is due (≤ 500 ms, far below the queue's ≥ 5 s): every wake-up re-warms caches
+/// and the zstd context, and that, not compression, was most of the logger's cost. Measured with
+/// `rtmaster log-selftest --rate-hz 1000` (6 joints, zstd 1, 2-core VM): a wake every 5 ms cost
+/// 16 µs of logger CPU per cycle, every 20 ms 12 µs, every 250 ms (once per flush) 7.9 µs.
+pub const MAX_SLEEP: Duration = Duration::from_millis(500);
 /// Diagnostics period in record time.
 const DIAGNOSTICS_PERIOD_NS: u64 = 1_000_000_000;
 /// Deadline-miss messages allowed per second before the rest are summarised.
@@ -65,7 +68,7 @@ impl Settings {
         Settings {
             session_dir,
             zstd_level: cfg.log.zstd_level,
-            flush_interval: Duration::from_millis(cfg.log.flush_interval_ms.clamp(1, 500) as u64),
+            flush_interval: Duration::from_millis(cfg.log.flush_interval_ms as u64),
             rotate_size_bytes: cfg.log.rotate_size_mb.saturating_mul(1 << 20).max(1 << 20),
             rotate_interval_ns: cfg
                 .log
@@ -183,6 +186,7 @@ impl Logger {
     /// logger here); the observers see every record written.
     pub fn run(mut self, mut hooks: Hooks) -> Result<LogSummary, String> {
         become_background_on_cpu0();
+        let _ = self.queues.logger.set(std::thread::current());
         let cpu_start_ns = thread_cpu_ns();
         loop {
             (hooks.before_drain)();
@@ -197,8 +201,9 @@ impl Logger {
                 break;
             }
             // A producer faster than the disk (sim) keeps the queue non-empty: go on at once.
+            // Otherwise sleep until the next flush is due; `finish()` unparks us to stop early.
             if !stopping && (drained || self.failed()) {
-                std::thread::sleep(POLL_INTERVAL);
+                std::thread::park_timeout(self.sleep_time());
             }
         }
         if !self.failed()
@@ -249,6 +254,14 @@ impl Logger {
             self.last_flush = Instant::now();
         }
         Ok(())
+    }
+
+    /// Until the next flush is due (at least 1 ms, at most [`MAX_SLEEP`]).
+    fn sleep_time(&self) -> Duration {
+        self.settings
+            .flush_interval
+            .saturating_sub(self.last_flush.elapsed())
+            .clamp(Duration::from_millis(1), MAX_SLEEP)
     }
 
     fn file_mut(&mut self) -> &mut McapFile {

@@ -403,12 +403,13 @@ impl Config {
                 &format!("must hold at least 5 s of cycles ({min_queue}) and at most 10000000"),
             ));
         }
-        if !(10..=10_000).contains(&self.log.flush_interval_ms) {
+        // The flush period bounds what a crash can lose: at most 500 ms.
+        if !(10..=500).contains(&self.log.flush_interval_ms) {
             return Err(ConfigError::invalid(
                 f,
                 "log.flush_interval_ms",
                 self.log.flush_interval_ms,
-                "must lie in [10, 10000]",
+                "must lie in [10, 500]",
             ));
         }
         if self.log.rotate_size_mb == 0 {
@@ -427,12 +428,13 @@ impl Config {
                 "must be > 0",
             ));
         }
-        if !(1..=19).contains(&self.log.zstd_level) {
+        // Negative levels are zstd's fast levels (`zstd --fast=N`); 0 would mean "default" (3).
+        if !(-50..=19).contains(&self.log.zstd_level) || self.log.zstd_level == 0 {
             return Err(ConfigError::invalid(
                 f,
                 "log.zstd_level",
                 self.log.zstd_level,
-                "must lie in [1, 19]",
+                "must lie in [-50, -1] (zstd's fast levels) or [1, 19]",
             ));
         }
         Ok(())
