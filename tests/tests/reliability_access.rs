@@ -1,6 +1,7 @@
 //! Issue 6, "let nobody in": the shared-memory resources are the owner's alone, another user can
 //! neither ask nor join nor publish, and no network listener exists in the daemon or the emulators.
 
+use rtmaster_shared::bus::shm_access::ICEORYX2_FILE_PREFIX;
 use rtmaster_system_tests::*;
 use std::collections::HashSet;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
@@ -41,8 +42,9 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// Every iceoryx2 file (shared memory, event sockets, service and node records) is owner-only;
-/// iceoryx2's own global management segment is the one measured exception (mode 0666).
+/// Every iceoryx2 file (shared memory, event sockets, service and node records) is owner-only,
+/// iceoryx2's global management segment included: iceoryx2 creates it 0666, rtmaster runs under
+/// its own iceoryx2 prefix and narrows it to 0600 (`shared::bus::shm_access`).
 #[test]
 fn shared_memory_and_sockets_are_owner_only() {
     let _serial = serial();
@@ -52,7 +54,10 @@ fn shared_memory_and_sockets_are_owner_only() {
     let mut files = Vec::new();
     walk(Path::new("/tmp/iceoryx2"), &mut files);
     for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-        if e.file_name().to_string_lossy().starts_with("iox2_") {
+        if e.file_name()
+            .to_string_lossy()
+            .starts_with(ICEORYX2_FILE_PREFIX)
+        {
             files.push(e.path());
         }
     }
@@ -86,13 +91,13 @@ fn shared_memory_and_sockets_are_owner_only() {
         dirs.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
     );
     assert!(checked >= 10, "found the run's files");
-    for (p, m) in &open_files {
-        assert!(
-            p.to_string_lossy().ends_with("global_mgmt"),
-            "{} has mode {m:o}",
-            p.display()
-        );
-    }
+    assert!(
+        files
+            .iter()
+            .any(|f| f.to_string_lossy().ends_with(".global_mgmt")),
+        "the management segment was among the files checked"
+    );
+    assert!(open_files.is_empty(), "not owner-only: {open_files:?}");
 }
 
 /// Another (unprivileged) user cannot ask the daemon, stop it, or join as a joint.

@@ -1,7 +1,10 @@
 //! Issue 6, a long run: no growth of memory or file descriptors, counters consistent.
 //! Too long for CI: ignored by default. Run it with
 //! `RTMASTER_LONG_RUN_S=600 cargo test --release -p rtmaster-system-tests --test reliability_long -- --ignored --nocapture`
-//! (default 600 s).
+//! (default 600 s). The log rotates every `RTMASTER_LONG_ROTATE_S` (default 60 s): an MCAP file's
+//! chunk index grows with the file (≈ 415 B per flush, `logger_memory.rs`) and is freed at
+//! rotation, so memory is judged across files; a run without rotation
+//! (`RTMASTER_LONG_ROTATE_S=3600`) shows the in-file growth.
 
 use rtmaster_system_tests::*;
 use std::process::Command;
@@ -17,20 +20,35 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(600);
-    let warmup = (secs / 20).clamp(5, 30);
+    let rotate_s: u64 = std::env::var("RTMASTER_LONG_ROTATE_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    // After the first rotation: the first file's index has reached its size and been freed once.
+    let warmup = ((secs / 20).clamp(5, 30)).max((rotate_s + 10).min(secs / 2));
     let prefix = unique_prefix("rel_long");
     let logs = temp_dir("rel_long");
+    let config = config_with(
+        &logs,
+        "long.toml",
+        &[(
+            "rotate_interval_s = 3600",
+            &format!("rotate_interval_s = {rotate_s}"),
+        )],
+    );
     let joints = joint_names();
     let mut d = Watched::spawn(
         "rtmaster",
         Command::new(rtmaster_bin())
             .args(["run", "--duration", &secs.to_string(), "--prefix", &prefix])
+            .arg("--config")
+            .arg(&config)
             .arg("--log-dir")
             .arg(&logs),
     );
     let emus: Vec<Watched> = joints
         .iter()
-        .map(|j| spawn_emulator_watched(j, &prefix, None))
+        .map(|j| spawn_emulator_watched(j, &prefix, Some(&config)))
         .collect();
     poll(Duration::from_secs(20), || {
         status_raw(&prefix).filter(|s| s.contains("phase=running"))
@@ -84,7 +102,7 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
     for (i, (name, _)) in pids.iter().enumerate() {
         let (a, b) = (first[i].unwrap(), last[i].unwrap());
         eprintln!(
-            "MEASURED long run {secs} s: {name}: RSS {} → {} KiB (max {}), fds {} → {}",
+            "MEASURED long run {secs} s (rotation {rotate_s} s, judged from {warmup} s): {name}: RSS {} → {} KiB (max {}), fds {} → {}",
             a.0, b.0, max_rss[i], a.1, b.1
         );
         if b.0 > a.0 + RSS_SLACK_KIB || b.1 > a.1 {

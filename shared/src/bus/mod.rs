@@ -12,6 +12,7 @@ mod names;
 mod pdo;
 mod physics;
 pub mod services;
+pub mod shm_access;
 mod status;
 mod torque;
 pub mod wait;

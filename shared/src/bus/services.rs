@@ -3,6 +3,7 @@
 //! The master creates (or, after a crash, re-opens the leftovers); joints and tools only open. Both go
 //! through these functions, so sizes, buffers and overflow policy cannot disagree.
 
+use super::shm_access;
 use super::{
     JointReply, LegFrame, MailboxRequest, MailboxResponse, PhysicsState, StatusReply, StatusRequest,
 };
@@ -30,16 +31,22 @@ fn service_name(name: &str) -> Result<ServiceName, String> {
     ServiceName::new(name).map_err(|e| format!("invalid service name {name:?}: {e:?}"))
 }
 
-/// A node with our signal policy (signals belong to the process) and quiet iceoryx2 logging.
+/// A node with our signal policy (signals belong to the process), quiet iceoryx2 logging and
+/// rtmaster's own iceoryx2 file prefix, whose one world-writable file is made owner-only
+/// ([`shm_access`](super::shm_access)).
 pub fn node(name: &str) -> Result<Node<ipc::Service>, String> {
     set_log_level(LogLevel::Error);
     let node_name =
         NodeName::new(name).map_err(|e| format!("invalid node name {name:?}: {e:?}"))?;
+    let shm = std::path::Path::new(shm_access::SHM_DIR);
+    shm_access::refuse_foreign_segments(shm)?;
     let node = NodeBuilder::new()
         .name(&node_name)
+        .config(&shm_access::iceoryx2_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("cannot create iceoryx2 node {name}: {e:?}"))?;
+    shm_access::make_segments_owner_only(shm)?;
     // Ports of processes that died (SIGKILL) would otherwise occupy the slots below.
     node.try_cleanup_dead_nodes();
     Ok(node)
