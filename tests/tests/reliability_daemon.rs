@@ -166,6 +166,54 @@ fn killed_daemon_log_is_recoverable() {
         cycles, s["last_cycle"], s["cycles_missing"]
     );
     assert!(cycles > 0, "{s}");
+    std::fs::remove_file(&fixed).unwrap();
+
+    // The next start finishes the crashed file in place by itself (log.recover_crashed) and keeps
+    // the original beside it; the new run's own file is left alone.
+    let mut next = daemon(&prefix, "30", &logs);
+    let line = poll(Duration::from_secs(20), || {
+        next.stderr_text()
+            .lines()
+            .find(|l| l.contains("finished the crashed log"))
+            .map(str::to_string)
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "the next start finishes the crashed log: {}",
+            next.stderr_text()
+        )
+    });
+    let mut crashed_name = files[0].as_os_str().to_owned();
+    crashed_name.push(".crashed");
+    let kept = std::path::PathBuf::from(crashed_name);
+    assert!(line.contains(&files[0].display().to_string()), "{line}");
+    assert!(kept.exists(), "the original is kept as {}", kept.display());
+    let in_place = inspect_json(&files[0]).expect("inspect reads the finished file");
+    assert_eq!(in_place["complete"], true, "{in_place}");
+    assert_eq!(
+        in_place["cycles_logged"].as_u64(),
+        Some(cycles),
+        "{in_place}"
+    );
+    let session = inspect_json(files[0].parent().unwrap()).expect("the session folder reads");
+    assert_eq!(
+        session["complete"], true,
+        "the .crashed original is not read: {session}"
+    );
+    next.signal(libc::SIGTERM);
+    let (st, _) = next.wait_timeout(Duration::from_secs(10));
+    assert!(st.success(), "{}", next.stderr_text());
+    let all = mcap_files(&logs);
+    assert_eq!(
+        all.len(),
+        2,
+        "the crashed session's file and the new run's: {all:?}"
+    );
+    for f in &all {
+        let s = inspect_json(f).expect("inspect");
+        assert_eq!(s["complete"], true, "{}: {s}", f.display());
+    }
+    eprintln!("MEASURED next start: {line}");
     let _ = std::fs::remove_dir_all(logs);
 }
 

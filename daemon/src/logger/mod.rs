@@ -29,6 +29,7 @@
 
 mod events;
 mod producer;
+pub mod salvage;
 pub mod selftest;
 mod sink;
 mod thread;

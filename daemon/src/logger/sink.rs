@@ -99,6 +99,9 @@ impl McapFile {
         file_index: usize,
     ) -> Result<McapFile, String> {
         let file = File::create(&path).map_err(|e| err(&path, "create", e))?;
+        // Held while the file is open, released by the kernel if we die: how the next start
+        // tells a crashed file from a live one (`salvage`).
+        super::salvage::lock_exclusive(&file);
         let size = Arc::new(AtomicU64::new(0));
         let counting = CountingFile {
             inner: BufWriter::with_capacity(256 << 10, file),

@@ -532,6 +532,20 @@ pub fn start(
         joint_count: cfg.joint_count(),
     };
     let sup = supervisor::start(&cfg, board.clone(), info)?;
+    // Only now (a second daemon has been refused): finish a crashed predecessor's files, in the
+    // background on CPU 0 so that the start is not delayed by a large file.
+    if cfg.log.enabled && cfg.log.recover_crashed {
+        use crate::logger::salvage;
+        let files = salvage::candidates(std::path::Path::new(&cfg.log.dir));
+        let _ = std::thread::Builder::new()
+            .name("rtmaster-salvage".into())
+            .spawn(move || {
+                let _ = rtmaster_shared::rt::apply(&RtRequest::housekeeping(0));
+                for r in salvage::salvage_files(&files) {
+                    eprintln!("{}", salvage::describe(&r));
+                }
+            });
+    }
     let (sink, drain) = match sink::start(
         &cfg,
         kind,

@@ -228,4 +228,7 @@ pub struct LogConfig {
     pub rotate_size_mb: u64,
     pub rotate_interval_s: u64,
     pub zstd_level: i32,
+    /// At start, finish every footer-less file no live writer holds (a crashed run's) in place,
+    /// keeping the original as `<name>.mcap.crashed`.
+    pub recover_crashed: bool,
 }
