@@ -253,3 +253,42 @@ fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
         );
     }
 }
+
+/// `launch` knows each emulator's real-time settings (their start-up line): the log records them
+/// in a `rtmaster_emulators` metadata record and `inspect` shows them.
+#[test]
+fn launch_records_every_emulators_rt_settings_in_the_log() {
+    let logs = temp_dir("emu_rt");
+    let out = Command::new(rtmaster_bin())
+        .args(["launch", "--clock", "lockstep", "--duration", "0.5"])
+        .args(["--prefix", &unique_prefix("emu_rt")])
+        .arg("--log-dir")
+        .arg(&logs)
+        .output()
+        .expect("launch");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let files = mcap_files(&logs);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let s = inspect_json(files[0].parent().unwrap()).expect("inspect");
+    let rt = s["emulator_rt"]
+        .as_object()
+        .expect("emulator_rt in the summary");
+    let mut joints: Vec<&str> = rt.keys().map(String::as_str).collect();
+    joints.sort_unstable();
+    let mut want = joint_names();
+    want.sort_unstable();
+    assert_eq!(joints, want, "{s}");
+    for (joint, line) in rt {
+        let line = line.as_str().unwrap();
+        assert!(line.contains("policy="), "{joint}: {line}");
+    }
+    eprintln!(
+        "MEASURED emulator rt in the log: {}",
+        rt.values().next().unwrap()
+    );
+    let _ = std::fs::remove_dir_all(logs);
+}

@@ -30,6 +30,8 @@ pub struct LogInfo {
     pub metadata: BTreeMap<String, String>,
     /// The `rtmaster_end` record of the last finished file.
     pub end_metadata: Option<BTreeMap<String, String>>,
+    /// The `rtmaster_emulators` record (joint → its real-time settings), when `launch` knew them.
+    pub emulator_rt: BTreeMap<String, String>,
     pub config_toml: Option<String>,
     pub period_ns: u64,
     pub start_wall_ns: u64,
@@ -114,6 +116,9 @@ pub fn scan(
             }
             Item::Metadata { name, metadata } if name == "rtmaster_end" => {
                 info.end_metadata = Some(metadata);
+            }
+            Item::Metadata { name, metadata } if name == "rtmaster_emulators" => {
+                info.emulator_rt = metadata;
             }
             Item::Attachment { name, data, .. } if name == "config.toml" => {
                 info.config_toml

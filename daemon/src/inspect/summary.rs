@@ -62,6 +62,8 @@ pub struct Summary {
     /// False if any file lacks its footer (crashed writer): read with the linear reader.
     pub complete: bool,
     pub metadata: BTreeMap<String, String>,
+    /// Joint → the emulator's real-time settings (`rtmaster_emulators`; empty if not recorded).
+    pub emulator_rt: BTreeMap<String, String>,
     pub duration_s: f64,
     pub cycles_logged: u64,
     pub first_cycle: Option<u64>,
@@ -242,6 +244,7 @@ impl Builder {
                 .collect(),
             complete: info.complete(),
             metadata: info.metadata.clone(),
+            emulator_rt: info.emulator_rt.clone(),
             duration_s,
             cycles_logged: self.cycles.len() as u64,
             first_cycle: self.cycles.first().copied(),
@@ -348,6 +351,9 @@ pub fn render(s: &Summary) -> String {
     ));
     line(format!("joints    {}", m("joints")));
     line(format!("rt        {}", m("rt_settings")));
+    for (joint, rt) in &s.emulator_rt {
+        line(format!("rt joint  {joint}: {rt}"));
+    }
     line(format!(
         "duration  {:.3} s   cycles logged {} ({}..{})   missing from log {}{}",
         s.duration_s,

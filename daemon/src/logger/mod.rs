@@ -219,30 +219,53 @@ pub fn start_with(
     std::fs::create_dir_all(&session_dir)?;
     let settings = Settings::from_config(cfg, session_dir.clone());
     let config_toml = cfg.to_toml_string();
-    let first = McapFile::create(
-        sink::file_path(&session_dir, &info.session, 0),
-        settings.zstd_level,
-        &info,
-        &config_toml,
-        0,
-    )
-    .map_err(io::Error::other)?;
     let queues = Arc::new(Queues::new(
         cfg.log.queue_capacity_cycles.max(1),
         EVENT_QUEUE_CAPACITY,
     ));
     let shared = Arc::new(Shared::default());
-    let logger = Logger::new(
-        settings,
-        info,
-        config_toml,
-        queues.clone(),
-        shared.clone(),
-        first,
-    );
+    let (q, sh) = (queues.clone(), shared.clone());
+    // The thread creates the first file itself, like every later one: a file's buffers then
+    // always come from the logger thread's malloc arena and are reused at rotation. Created on
+    // the caller's thread, the first file's ~1.5 MB stayed behind in the caller's arena and RSS
+    // stepped up once at the first rotation. The caller still gets a creation error at once.
+    let (created_tx, created_rx) = std::sync::mpsc::channel::<Result<(), String>>();
     let thread = std::thread::Builder::new()
         .name("rtmaster-logger".into())
-        .spawn(move || logger.run(hooks))?;
+        .spawn(move || {
+            thread::become_background_on_cpu0();
+            let first = McapFile::create(
+                sink::file_path(&session_dir, &info.session, 0),
+                Vec::with_capacity(sink::WRITE_BUFFER_BYTES),
+                settings.zstd_level,
+                &info,
+                &config_toml,
+                0,
+            );
+            let first = match first {
+                Ok(f) => {
+                    let _ = created_tx.send(Ok(()));
+                    f
+                }
+                Err(e) => {
+                    let _ = created_tx.send(Err(e.clone()));
+                    return Err(e);
+                }
+            };
+            Logger::new(settings, info, config_toml, q, sh, first).run(hooks)
+        })?;
+    match created_rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            let _ = thread.join();
+            return Err(io::Error::other(e));
+        }
+        Err(_) => {
+            return Err(io::Error::other(
+                "logger thread died while creating the file",
+            ));
+        }
+    }
     Ok((LogProducer { queues }, LoggerHandle { thread, shared }))
 }
 

@@ -142,8 +142,14 @@ mod tests {
         let torn = dir.join("s").join("s_1.mcap");
         std::fs::copy(&live, &torn).unwrap();
         assert_eq!(candidates(&dir), vec![live.clone(), torn.clone()]);
-        assert_eq!(salvage_file(&live).unwrap(), None, "the writer holds its file");
-        let s = salvage_file(&torn).unwrap().expect("the torn copy is finished");
+        assert_eq!(
+            salvage_file(&live).unwrap(),
+            None,
+            "the writer holds its file"
+        );
+        let s = salvage_file(&torn)
+            .unwrap()
+            .expect("the torn copy is finished");
         assert!(s.messages > 0);
         assert!(s.crashed.ends_with("s_1.mcap.crashed") && s.crashed.exists());
         assert_eq!(salvage_file(&torn).unwrap(), None, "now finished");

@@ -8,34 +8,57 @@ use rtmaster_shared::cdr::schema::{self, MessageType, topic};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::io::{self, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Counts the file's size as the writer produces it: `mcap::Writer` has no `get_ref()`, and
-/// rotation by size needs the number.
+/// Bytes buffered per file before a `write` syscall.
+pub const WRITE_BUFFER_BYTES: usize = 256 << 10;
+
+/// A buffered file that counts its size as the writer produces it (`mcap::Writer` has no
+/// `get_ref()`, and rotation by size needs the number) and hands its buffer back at the end, so
+/// the next file reuses it: freeing and reallocating 256 KiB at every rotation fragmented the
+/// logger's malloc arena and RSS stepped up by ~1.2 MB at the second rotation.
 struct CountingFile {
-    inner: BufWriter<File>,
+    file: File,
+    buf: Vec<u8>,
     pos: u64,
     size: Arc<AtomicU64>,
 }
 
+impl CountingFile {
+    fn flush_buf(&mut self) -> io::Result<()> {
+        self.file.write_all(&self.buf)?;
+        self.buf.clear();
+        Ok(())
+    }
+}
+
 impl Write for CountingFile {
-    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let n = self.inner.write(buf)?;
-        self.pos += n as u64;
+    fn write(&mut self, data: &[u8]) -> io::Result<usize> {
+        if self.buf.len() + data.len() > self.buf.capacity() {
+            self.flush_buf()?;
+        }
+        if data.len() >= self.buf.capacity() {
+            self.file.write_all(data)?;
+        } else {
+            self.buf.extend_from_slice(data);
+        }
+        self.pos += data.len() as u64;
         self.size.fetch_max(self.pos, Ordering::Relaxed);
-        Ok(n)
+        Ok(data.len())
     }
     fn flush(&mut self) -> io::Result<()> {
-        self.inner.flush()
+        self.flush_buf()?;
+        self.file.flush()
     }
 }
 
 impl Seek for CountingFile {
     fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
-        self.pos = self.inner.seek(to)?;
+        self.flush_buf()?;
+        self.pos = self.file.seek(to)?;
         Ok(self.pos)
     }
 }
@@ -91,8 +114,11 @@ pub fn write_options(zstd_level: i32) -> WriteOptions {
 impl McapFile {
     /// Creates the file and writes everything a reader needs before the first message, then
     /// flushes so it is on disk even if the process dies at once.
+    /// `buffer` is the write buffer, reused from the previous file (capacity kept, contents
+    /// cleared).
     pub fn create(
         path: PathBuf,
+        mut buffer: Vec<u8>,
         zstd_level: i32,
         info: &RunInfo,
         config_toml: &str,
@@ -103,8 +129,11 @@ impl McapFile {
         // tells a crashed file from a live one (`salvage`).
         super::salvage::lock_exclusive(&file);
         let size = Arc::new(AtomicU64::new(0));
+        buffer.clear();
+        buffer.reserve(WRITE_BUFFER_BYTES);
         let counting = CountingFile {
-            inner: BufWriter::with_capacity(256 << 10, file),
+            file,
+            buf: buffer,
             pos: 0,
             size: size.clone(),
         };
@@ -176,6 +205,13 @@ impl McapFile {
             .map_err(|e| err(&self.path, "write", e))
     }
 
+    /// A metadata record (closes the open chunk, like a flush).
+    pub fn write_metadata(&mut self, m: &Metadata) -> Result<(), String> {
+        self.writer
+            .write_metadata(m)
+            .map_err(|e| err(&self.path, "write metadata", e))
+    }
+
     /// Closes the open chunk and pushes it to the kernel: bounds what a crash can lose.
     pub fn flush(&mut self) -> Result<(), String> {
         self.writer.flush().map_err(|e| err(&self.path, "flush", e))
@@ -186,8 +222,9 @@ impl McapFile {
         self.size.load(Ordering::Relaxed)
     }
 
-    /// Writes the closing metadata, the summary and footer, then fsyncs.
-    pub fn finish(mut self, end: BTreeMap<String, String>) -> Result<u64, String> {
+    /// Writes the closing metadata, the summary and footer, then fsyncs. Returns the file's
+    /// size and the write buffer for the next file.
+    pub fn finish(mut self, end: BTreeMap<String, String>) -> Result<(u64, Vec<u8>), String> {
         self.writer
             .write_metadata(&Metadata {
                 name: "rtmaster_end".into(),
@@ -197,13 +234,15 @@ impl McapFile {
         self.writer
             .finish()
             .map_err(|e| err(&self.path, "finish", e))?;
-        let counting = self.writer.into_inner();
-        let file = counting
-            .inner
-            .into_inner()
-            .map_err(|e| err(&self.path, "flush", e.error()))?;
-        file.sync_all().map_err(|e| err(&self.path, "fsync", e))?;
-        Ok(self.size.load(Ordering::Relaxed))
+        let mut counting = self.writer.into_inner();
+        counting
+            .flush()
+            .map_err(|e| err(&self.path, "flush", e))?;
+        counting
+            .file
+            .sync_all()
+            .map_err(|e| err(&self.path, "fsync", e))?;
+        Ok((self.size.load(Ordering::Relaxed), counting.buf))
     }
 }
 

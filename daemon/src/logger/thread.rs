@@ -9,6 +9,7 @@ use super::events::{self, RateLimit, Verdict};
 use super::producer::Queues;
 use super::sink::{self, McapFile};
 use super::{LogSummary, RunInfo};
+use mcap::records::Metadata;
 use rtmaster_shared::cdr::CdrWriter;
 use rtmaster_shared::cdr::encode::{self, DiagnosticStatus, LogEntry};
 use rtmaster_shared::config::Config;
@@ -35,6 +36,10 @@ pub struct Hooks {
     pub before_drain: Box<dyn FnMut() + Send>,
     pub on_cycle: Box<dyn FnMut(&CycleRecord) + Send>,
     pub on_event: Box<dyn FnMut(&EventRecord) + Send>,
+    /// Asked every pass for a metadata record learnt after the start (the emulators' real-time
+    /// settings): written into the open file at once and into every later file after its
+    /// `rtmaster` record.
+    pub late_metadata: Box<dyn FnMut() -> Option<Metadata> + Send>,
 }
 
 impl Default for Hooks {
@@ -43,6 +48,7 @@ impl Default for Hooks {
             before_drain: Box::new(|| {}),
             on_cycle: Box::new(|_| {}),
             on_event: Box::new(|_| {}),
+            late_metadata: Box::new(|| None),
         }
     }
 }
@@ -97,6 +103,9 @@ pub(crate) struct Logger {
     flush_last: Duration,
     bytes_in_finished_files: u64,
     diag_values: Vec<(String, String)>,
+    late_metadata: Vec<Metadata>,
+    /// The finished file's write buffer, for the next one.
+    spare_buffer: Vec<u8>,
 }
 
 fn thread_cpu_ns() -> u64 {
@@ -111,7 +120,7 @@ fn thread_cpu_ns() -> u64 {
 
 /// Normal priority even if started from an RT thread (threads inherit SCHED_FIFO), and off the
 /// RT core when allowed. Refusal (one CPU, cgroup limits) is harmless.
-fn become_background_on_cpu0() {
+pub(crate) fn become_background_on_cpu0() {
     // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it; the calls only read their
     // arguments and act on the calling thread.
     unsafe {
@@ -154,6 +163,8 @@ impl Logger {
             flush_last: Duration::ZERO,
             bytes_in_finished_files: 0,
             diag_values: Vec::new(),
+            late_metadata: Vec::new(),
+            spare_buffer: Vec::new(),
         }
     }
 
@@ -185,7 +196,6 @@ impl Logger {
     /// The thread body. `hooks.before_drain` runs at the top of every pass (tests stall the
     /// logger here); the observers see every record written.
     pub fn run(mut self, mut hooks: Hooks) -> Result<LogSummary, String> {
-        become_background_on_cpu0();
         let _ = self.queues.logger.set(std::thread::current());
         let cpu_start_ns = thread_cpu_ns();
         loop {
@@ -244,6 +254,10 @@ impl Logger {
         while let Some(ev) = self.queues.events.pop() {
             (hooks.on_event)(&ev);
             self.write_event(&ev)?;
+        }
+        if let Some(m) = (hooks.late_metadata)() {
+            self.file_mut().write_metadata(&m)?;
+            self.late_metadata.push(m);
         }
         if self.last_flush.elapsed() >= self.settings.flush_interval {
             let t0 = Instant::now();
@@ -311,13 +325,18 @@ impl Logger {
             self.file_index,
         );
         self.summary.files.push(path.clone());
-        self.file = Some(McapFile::create(
+        let mut file = McapFile::create(
             path,
+            std::mem::take(&mut self.spare_buffer),
             self.settings.zstd_level,
             &self.info,
             &self.config_toml,
             self.file_index,
-        )?);
+        )?;
+        for m in &self.late_metadata {
+            file.write_metadata(m)?;
+        }
+        self.file = Some(file);
         self.last_flush = Instant::now();
         Ok(())
     }
@@ -344,7 +363,9 @@ impl Logger {
                 self.queues.event_drops.load(Ordering::Relaxed).to_string(),
             ),
         ]);
-        self.bytes_in_finished_files += file.finish(end)?;
+        let (bytes, buffer) = file.finish(end)?;
+        self.bytes_in_finished_files += bytes;
+        self.spare_buffer = buffer;
         Ok(())
     }
 

@@ -117,6 +117,31 @@ pub struct DrainResult {
     pub files: Vec<PathBuf>,
 }
 
+/// Once every emulator's real-time line is known (`launch` collects them from the emulators'
+/// stdout), the `rtmaster_emulators` record: joint name → its `RtReport` line. Never under
+/// `run`, whose emulators are started by someone else.
+fn emulator_rt_metadata(
+    board: Arc<Board>,
+    cfg: &Config,
+) -> Box<dyn FnMut() -> Option<mcap::records::Metadata> + Send> {
+    let names: Vec<String> = cfg.joint_names().map(str::to_string).collect();
+    let mut done = false;
+    Box::new(move || {
+        if done {
+            return None;
+        }
+        let lines = board.emulator_rt.lock().unwrap_or_else(|p| p.into_inner());
+        if lines.len() < names.len() || lines.iter().take(names.len()).any(String::is_empty) {
+            return None;
+        }
+        done = true;
+        Some(mcap::records::Metadata {
+            name: "rtmaster_emulators".into(),
+            metadata: names.iter().cloned().zip(lines.iter().cloned()).collect(),
+        })
+    })
+}
+
 /// Runs on the log thread for every record, in push order per queue: Table 1 over the control
 /// cycles, the CSV trace, the events. The control phase starts at the cycle the RT thread stored
 /// in `board.control_start` before pushing that cycle's record (the queue orders the two), so
@@ -307,6 +332,7 @@ pub fn start(
                     o.on_event(e);
                 }
             }),
+            late_metadata: emulator_rt_metadata(board.clone(), cfg),
         };
         let (producer, handle) = logger::start_with(cfg, dir, info, hooks)
             .map_err(|e| format!("cannot start the MCAP log in {}: {e}", dir.display()))?;
