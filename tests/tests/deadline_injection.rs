@@ -152,7 +152,8 @@ fn launch(test: &str, config: Option<&Path>, args: &[&str]) -> Run {
     let session = stdout
         .lines()
         .find_map(|l| l.strip_prefix("log: "))
-        .map(PathBuf::from)
+        // `log: PATH (N files, …)`
+        .map(|l| PathBuf::from(l.split(" (").next().unwrap_or(l)))
         .unwrap_or_else(|| panic!("no log line: {stdout}\n{stderr}"));
     assert!(
         session.is_dir(),

@@ -1,10 +1,10 @@
 //! Issue 6, a long run: no growth of memory or file descriptors, counters consistent.
 //! Too long for CI: ignored by default. Run it with
 //! `RTMASTER_LONG_RUN_S=600 cargo test --release -p rtmaster-system-tests --test reliability_long -- --ignored --nocapture`
-//! (default 600 s). The log rotates every `RTMASTER_LONG_ROTATE_S` (default 60 s): an MCAP file's
-//! chunk index grows with the file (≈ 415 B per flush, `logger_memory.rs`) and is freed at
-//! rotation, so memory is judged across files; a run without rotation
-//! (`RTMASTER_LONG_ROTATE_S=3600`) shows the in-file growth.
+//! (default 600 s). The log rotates every `RTMASTER_LONG_ROTATE_S` (default 60 s), so the run
+//! crosses many rotations: an MCAP file's chunk index grows with the file (≈ 415 B per flush,
+//! `logger_memory.rs`) and must be reused, not added to, by the next file. A run without rotation
+//! (`RTMASTER_LONG_ROTATE_S=3600`) shows the in-file growth instead.
 
 use rtmaster_system_tests::*;
 use std::process::Command;
@@ -24,8 +24,7 @@ fn long_run_has_flat_memory_and_descriptors_and_consistent_counters() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(60);
-    // After the first rotation: the first file's index has reached its size and been freed once.
-    let warmup = ((secs / 20).clamp(5, 30)).max((rotate_s + 10).min(secs / 2));
+    let warmup = (secs / 20).clamp(5, 30);
     let prefix = unique_prefix("rel_long");
     let logs = temp_dir("rel_long");
     let config = config_with(

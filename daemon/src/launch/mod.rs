@@ -163,7 +163,7 @@ pub fn main(args: Args) -> Result<(), String> {
         let line = emulator_rt.get(i).filter(|l| !l.is_empty());
         println!("rt {j}: {}", line.map_or("not reported", String::as_str));
     }
-    println!("log: {}", summary.log_path);
+    print!("{}", summary.render_log());
     match (summary.completed, summary.error) {
         (true, _) => Ok(()),
         (false, Some(e)) => Err(e),

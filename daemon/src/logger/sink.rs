@@ -235,9 +235,7 @@ impl McapFile {
             .finish()
             .map_err(|e| err(&self.path, "finish", e))?;
         let mut counting = self.writer.into_inner();
-        counting
-            .flush()
-            .map_err(|e| err(&self.path, "flush", e))?;
+        counting.flush().map_err(|e| err(&self.path, "flush", e))?;
         counting
             .file
             .sync_all()

@@ -222,6 +222,8 @@ pub struct RunSummary {
     pub table: TrackingTable,
     pub events: sink::EventTally,
     pub log_path: String,
+    /// The logger thread's own account (cycles, bytes, CPU), when it logged to MCAP.
+    pub log: Option<crate::logger::LogSummary>,
     /// The RT thread's `RtReport` line.
     pub rt_settings: String,
     /// RT thread page faults in the steady-state loop / over the whole loop.
@@ -232,6 +234,31 @@ pub struct RunSummary {
 impl RunSummary {
     pub fn count(&self, kind: EventKind) -> usize {
         self.events.counts.get(&(kind as u16)).copied().unwrap_or(0) as usize
+    }
+
+    /// `log: PATH`, with what logging cost when there is an MCAP log: a control engineer sees
+    /// the logger's share of a core next to the loop's own figures.
+    pub fn render_log(&self) -> String {
+        let Some(l) = &self.log else {
+            return format!("log: {}\n", self.log_path);
+        };
+        let cycles = l.cycles_written.max(1) as f64;
+        let cpu_us = l.logger_cpu_ns as f64 / 1e3 / cycles;
+        let rate_hz = 1e9 / self.period_ns.max(1) as f64;
+        format!(
+            "log: {} ({} files, {} cycles, {:.1} MB, {:.0} B/cycle; logger CPU {:.2} µs/cycle = \
+             {:.2} % of a core at {:.0} Hz, queue high-water {}, drops {})\n",
+            self.log_path,
+            l.files.len(),
+            l.cycles_written,
+            l.bytes_written as f64 / 1e6,
+            l.bytes_written as f64 / cycles,
+            cpu_us,
+            cpu_us * rate_hz / 1e4,
+            rate_hz,
+            l.queue_high_water,
+            l.cycle_drops + l.event_drops
+        )
     }
 
     pub fn render_timing(&self) -> String {
@@ -498,6 +525,7 @@ pub fn start(
                 table: drained.table,
                 events: drained.events,
                 log_path,
+                log: drained.log,
                 rt_settings,
                 faults_steady: out.faults_steady,
                 faults_loop: out.faults_loop,
@@ -585,7 +613,7 @@ pub fn main(args: Args) -> Result<(), String> {
     let s = running.wait();
     print!("{}", s.render_timing());
     print!("{}", s.render_events());
-    println!("log: {}", s.log_path);
+    print!("{}", s.render_log());
     match (s.completed, s.error) {
         (true, _) => Ok(()),
         (false, Some(e)) => Err(e),

@@ -115,6 +115,8 @@ pub struct DrainResult {
     pub log_error: Option<String>,
     /// The MCAP files written (empty without the logger).
     pub files: Vec<PathBuf>,
+    /// What the logger thread reported at the end (absent without the logger or after a failure).
+    pub log: Option<crate::logger::LogSummary>,
 }
 
 /// Once every emulator's real-time line is known (`launch` collects them from the emulators'
@@ -271,9 +273,9 @@ impl Drain {
         match self {
             Drain::Queue(t) => t.join().expect("log drain thread panicked"),
             Drain::Mcap { handle, observer } => {
-                let (files, log_error) = match handle.finish() {
-                    Ok(s) => (s.files, None),
-                    Err(e) => (Vec::new(), Some(e)),
+                let (files, log_error, log) = match handle.finish() {
+                    Ok(s) => (s.files.clone(), None, Some(s)),
+                    Err(e) => (Vec::new(), Some(e), None),
                 };
                 let obs = observer
                     .lock()
@@ -287,6 +289,7 @@ impl Drain {
                     trace_error,
                     log_error,
                     files,
+                    log,
                 }
             }
         }
@@ -384,6 +387,7 @@ pub fn start(
                 trace_error,
                 log_error: None,
                 files: Vec::new(),
+                log: None,
             }
         })
         .map_err(|e| format!("spawn log drain: {e}"))?;
