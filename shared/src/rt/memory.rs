@@ -6,19 +6,29 @@ const TOUCH_STRIDE_BYTES: usize = 4096;
 /// Stack left untouched below the prefault, for the guard page and the frames of the touch itself.
 const STACK_MARGIN_BYTES: usize = 64 * 1024;
 
-/// Keep freed heap inside the process: no trimming back to the kernel and no `mmap` for large
-/// blocks (whose `free` would unmap them). Otherwise the prefaulted heap would be handed back and
-/// the next allocation would fault again. Process-wide; glibc only.
+/// Blocks of this size or more are mapped and unmapped on their own (glibc `mmap`), the rest
+/// come from the heap.
+pub const MMAP_THRESHOLD_BYTES: i32 = 512 * 1024;
+
+/// Keep freed heap inside the process (no trimming back to the kernel), so the prefaulted heap
+/// is never handed back and faulted in again, but give blocks of 512 KiB and more their own
+/// mapping, at a fixed threshold (glibc otherwise raises it after the first free). The only such
+/// blocks after start-up are the logger's zstd context (≈ 1.2 MB), made anew for every log file:
+/// from the heap, fragmentation left the old one's space unusable and RSS stepped up ≈ 1.2 MB at
+/// a rotation; mapped, it goes back to the kernel at the file's end. The RT thread never allocates
+/// in its loop (tested), so the mapping's page faults land on the logger thread only.
+/// Process-wide; glibc only.
 pub(super) fn configure_allocator(warnings: &mut Vec<String>) {
     #[cfg(target_env = "gnu")]
     {
         // SAFETY: mallopt only changes allocator tunables.
         let trim_ok = unsafe { libc::mallopt(libc::M_TRIM_THRESHOLD, -1) } == 1;
         // SAFETY: as above.
-        let mmap_ok = unsafe { libc::mallopt(libc::M_MMAP_MAX, 0) } == 1;
+        let mmap_ok = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) } == 1;
         if !(trim_ok && mmap_ok) {
             warnings.push(
-                "mallopt(M_TRIM_THRESHOLD/M_MMAP_MAX) refused: freed heap may fault again".into(),
+                "mallopt(M_TRIM_THRESHOLD/M_MMAP_THRESHOLD) refused: freed heap may fault again"
+                    .into(),
             );
         }
     }
@@ -66,13 +76,22 @@ pub(super) fn lock_all() -> Result<(), String> {
 
 /// Allocate, touch and free `kib` of heap from the calling thread's arena, so the loop's later
 /// allocations (if any slip in) reuse resident pages. Only lasting after `configure_allocator`.
+/// Pieces stay below [`MMAP_THRESHOLD_BYTES`]: one large block would be mapped on its own and
+/// unmapped when freed, leaving nothing behind.
 pub(super) fn prefault_heap(kib: usize) {
-    let mut block = vec![0u8; kib * 1024];
-    for i in (0..block.len()).step_by(TOUCH_STRIDE_BYTES) {
-        // SAFETY: `i` is in bounds; a volatile write cannot be elided by the optimiser.
-        unsafe { std::ptr::write_volatile(block.as_mut_ptr().add(i), 1) };
+    const PIECE_BYTES: usize = MMAP_THRESHOLD_BYTES as usize / 2;
+    let mut pieces: Vec<Vec<u8>> = Vec::with_capacity((kib * 1024).div_ceil(PIECE_BYTES));
+    let mut left = kib * 1024;
+    while left > 0 {
+        let mut block = vec![0u8; left.min(PIECE_BYTES)];
+        for i in (0..block.len()).step_by(TOUCH_STRIDE_BYTES) {
+            // SAFETY: `i` is in bounds; a volatile write cannot be elided by the optimiser.
+            unsafe { std::ptr::write_volatile(block.as_mut_ptr().add(i), 1) };
+        }
+        left -= block.len();
+        pieces.push(block);
     }
-    std::hint::black_box(&block);
+    std::hint::black_box(&pieces);
 }
 
 /// Touch `kib` of stack below the caller, clamped to what the thread's stack holds (a warning says
