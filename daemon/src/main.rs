@@ -34,6 +34,8 @@ enum Command {
     Inspect(inspect::Args),
     /// Copy every readable message of a (crashed) log into a finished, indexed MCAP file.
     Recover(inspect::RecoverArgs),
+    /// Finish every crashed log under a log folder in place (what `run` does at its start).
+    Salvage(logger::salvage::SalvageArgs),
     /// Feed synthetic records through the logger (crash tests, benchmark).
     #[command(hide = true)]
     LogSelftest(logger::selftest::Args),
@@ -77,6 +79,7 @@ fn main() -> ExitCode {
         Command::Sim(a) => sim::main(a),
         Command::Inspect(a) => inspect::main(a),
         Command::Recover(a) => inspect::recover::main(a),
+        Command::Salvage(a) => logger::salvage::main(a),
         Command::LogSelftest(a) => logger::selftest::main(a),
         Command::Config(a) => config_main(a),
         Command::Status(a) => master::status_main(a),

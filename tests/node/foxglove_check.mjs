@@ -46,7 +46,11 @@ let decodeErrors = 0;
 for await (const m of reader.readMessages()) {
   const ch = readers.get(m.channelId);
   counts[ch.topic] = (counts[ch.topic] ?? 0) + 1;
-  if (lastStamp[ch.topic] !== undefined && m.logTime <= lastStamp[ch.topic]) {
+  // One message per cycle on the per-cycle topics: strictly increasing. Events (/rosout) may
+  // share a cycle's stamp: never decreasing.
+  const perCycle = !["/rosout", "/diagnostics"].includes(ch.topic);
+  const last = lastStamp[ch.topic];
+  if (last !== undefined && (perCycle ? m.logTime <= last : m.logTime < last)) {
     stampsIncrease = false;
   }
   lastStamp[ch.topic] = m.logTime;

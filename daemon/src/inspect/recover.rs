@@ -31,6 +31,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
     let e =
         |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
     let file = File::create(output).map_err(|x| e("create", &x))?;
+    // Like every writer of ours: held while writing, so a salvage never takes the half-written
+    // output for a crashed log.
+    let _ = crate::logger::salvage::lock_for_writing(&file);
     let mut writer: Writer<BufWriter<File>> = crate::logger::write_options(3)
         .create(BufWriter::new(file))
         .map_err(|x| e("start MCAP", &x))?;

@@ -2,24 +2,49 @@
 //! opens in the indexed readers (Foxglove, rosbag2, Python `make_reader`) without anyone having
 //! to remember `rtmaster recover`.
 //!
-//! A live writer holds an exclusive `flock` on its open file ([`lock_exclusive`]); the kernel
-//! drops it when the process dies, however it dies. So a file without footer whose lock can be
-//! taken belongs to nobody: it was cut by a crash. Its finished copy takes its place and the
-//! original is kept beside it as `<name>.mcap.crashed` (readers of a session folder skip it).
+//! A live writer holds an exclusive `flock` on its open file ([`lock_exclusive`], taken before
+//! its first byte); the kernel drops it when the process dies, however it dies. So a file of
+//! ours without footer whose lock can be taken was cut by a crash. "Ours" is strict: named
+//! `<session>/<session>_<N>.mcap` and written by the `rtmaster` library (MCAP header), so a
+//! recording of another tool, or `recover`'s own output, is never touched. Its finished copy
+//! atomically takes its place (`rename`) and the original stays beside it as a hard link,
+//! `<name>.mcap.crashed`, which readers of a session folder skip. An interrupted salvage leaves
+//! the original in place and a stale `.recovering` file, both taken care of by the next start.
+//!
+//! The daemon runs this as a child process (`rtmaster salvage DIR`): its memory traffic
+//! (chunk buffers mapped and unmapped) then cannot send TLB-shootdown interrupts to the RT core.
 
 use crate::inspect::recover::recover;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::os::fd::AsRawFd;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
 /// The 8 bytes that open and close every MCAP file.
 const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// The `library` field of every file rtmaster writes starts with this.
+const LIBRARY_PREFIX: &[u8] = b"rtmaster";
+
+fn flock(file: &File, op: i32) -> bool {
+    // SAFETY: flock on a descriptor we own; it only changes the lock state.
+    unsafe { libc::flock(file.as_raw_fd(), op) == 0 }
+}
 
 /// Takes an exclusive lock on `file` without waiting; `false` if another open file holds it.
 pub fn lock_exclusive(file: &File) -> bool {
-    // SAFETY: flock on a descriptor we own; it only changes the lock state.
-    unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) == 0 }
+    flock(file, libc::LOCK_EX | libc::LOCK_NB)
+}
+
+/// The writer's side: waits for the lock (a salvager probing a just-created, empty file holds it
+/// for microseconds). `Err` where the file system has no locks (then a salvager elsewhere could
+/// take the file: the caller warns).
+pub fn lock_for_writing(file: &File) -> std::io::Result<()> {
+    if flock(file, libc::LOCK_EX) {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }
 
 /// One crashed file, finished.
@@ -27,13 +52,59 @@ pub fn lock_exclusive(file: &File) -> bool {
 pub struct Salvaged {
     /// The finished copy, under the original name.
     pub path: PathBuf,
-    /// The original, renamed.
+    /// The original, kept.
     pub crashed: PathBuf,
     pub messages: u64,
 }
 
-/// Finished (ends with the magic) or too short to hold anything (a writer locks its file before
-/// it writes the first byte, so a live file this short may just be unlocked yet).
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(suffix);
+    PathBuf::from(name)
+}
+
+/// `<dir>/<session>/<session>_<N>.mcap`.
+fn named_like_ours(path: &Path) -> bool {
+    let (Some(stem), Some(dir)) = (
+        path.file_stem().and_then(|s| s.to_str()),
+        path.parent()
+            .and_then(|d| d.file_name())
+            .and_then(|d| d.to_str()),
+    ) else {
+        return false;
+    };
+    path.extension().is_some_and(|x| x == "mcap")
+        && stem
+            .strip_prefix(dir)
+            .and_then(|rest| rest.strip_prefix('_'))
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Magic, then the Header record (opcode 1, u64 length, profile, library): library is ours.
+fn written_by_rtmaster(file: &mut File) -> std::io::Result<bool> {
+    let mut head = [0u8; 512];
+    file.seek(SeekFrom::Start(0))?;
+    let n = file.read(&mut head)?;
+    let head = &head[..n];
+    let u32_at = |i: usize| -> Option<usize> {
+        Some(u32::from_le_bytes(head.get(i..i + 4)?.try_into().ok()?) as usize)
+    };
+    if head.len() < 17 || &head[..8] != MCAP_MAGIC || head[8] != 0x01 {
+        return Ok(false);
+    }
+    let Some(profile_len) = u32_at(17) else {
+        return Ok(false);
+    };
+    let lib_at = 21 + profile_len;
+    let Some(lib_len) = u32_at(lib_at) else {
+        return Ok(false);
+    };
+    Ok(head
+        .get(lib_at + 4..lib_at + 4 + lib_len)
+        .is_some_and(|lib| lib.starts_with(LIBRARY_PREFIX)))
+}
+
+/// Finished (ends with the magic) or too short to hold anything.
 fn finished_or_empty(file: &mut File) -> std::io::Result<bool> {
     let len = file.metadata()?.len();
     if len < 2 * MCAP_MAGIC.len() as u64 {
@@ -45,8 +116,12 @@ fn finished_or_empty(file: &mut File) -> std::io::Result<bool> {
     Ok(&tail == MCAP_MAGIC)
 }
 
-/// Every `<log_dir>/<session>/*.mcap`, sorted. Listed before this process starts its own log,
-/// so its own new file is never among them.
+fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    a.dev() == b.dev() && a.ino() == b.ino()
+}
+
+/// Every `<log_dir>/<session>/<session>_<N>.mcap`, sorted; stale `.recovering` files of an
+/// interrupted salvage (unlocked: nobody is writing them) are removed on the way.
 pub fn candidates(log_dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let Ok(sessions) = std::fs::read_dir(log_dir) else {
@@ -56,28 +131,57 @@ pub fn candidates(log_dir: &Path) -> Vec<PathBuf> {
         let Ok(files) = std::fs::read_dir(&session) else {
             continue;
         };
-        out.extend(
-            files
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|x| x == "mcap")),
-        );
+        for p in files.flatten().map(|e| e.path()) {
+            if p.extension().is_some_and(|x| x == "recovering") {
+                if File::open(&p).is_ok_and(|f| lock_exclusive(&f)) {
+                    let _ = std::fs::remove_file(&p);
+                }
+            } else if named_like_ours(&p) {
+                out.push(p);
+            }
+        }
     }
     out.sort();
     out
 }
 
-/// Finishes one file if it is footer-less and unowned; `Ok(None)` if it is finished or live.
+/// Finishes one file if it is ours, footer-less and unowned; `Ok(None)` otherwise.
 pub fn salvage_file(path: &Path) -> Result<Option<Salvaged>, String> {
     let e = |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", path.display());
-    let mut file = File::open(path).map_err(|x| e("open", &x))?;
-    if finished_or_empty(&mut file).map_err(|x| e("read", &x))? || !lock_exclusive(&file) {
+    if !named_like_ours(path) {
         return Ok(None);
     }
-    // Held until the copy has replaced the original: a second salvager skips the file.
-    let mut name = path.as_os_str().to_owned();
-    name.push(".recovering");
-    let tmp = PathBuf::from(name);
+    let mut file = File::open(path).map_err(|x| e("open", &x))?;
+    // Lock first, then look: a writer that finishes in between would otherwise hand us a
+    // complete file; a salvager that swapped the file would hand us its old inode.
+    if !lock_exclusive(&file) {
+        return Ok(None);
+    }
+    let held = file.metadata().map_err(|x| e("stat", &x))?;
+    let now = std::fs::metadata(path).map_err(|x| e("stat", &x))?;
+    if !same_file(&held, &now)
+        || finished_or_empty(&mut file).map_err(|x| e("read", &x))?
+        || !written_by_rtmaster(&mut file).map_err(|x| e("read", &x))?
+    {
+        return Ok(None);
+    }
+    let crashed = with_suffix(path, ".crashed");
+    match std::fs::metadata(&crashed) {
+        // A link to this very file left by an interrupted salvage.
+        Ok(m) if same_file(&m, &held) => {
+            std::fs::remove_file(&crashed).map_err(|x| e("remove old link", &x))?
+        }
+        Ok(_) => {
+            return Err(format!(
+                "{}: not finished in place: {} exists and is another file",
+                path.display(),
+                crashed.display()
+            ));
+        }
+        Err(_) => {}
+    }
+    // Nobody can swap `path` while we hold its lock: recovering it by name reads this file.
+    let tmp = with_suffix(path, ".recovering");
     let recovered = match recover(path, &tmp) {
         Ok(r) => r,
         Err(err) => {
@@ -85,10 +189,7 @@ pub fn salvage_file(path: &Path) -> Result<Option<Salvaged>, String> {
             return Err(err);
         }
     };
-    let mut name = path.as_os_str().to_owned();
-    name.push(".crashed");
-    let crashed = PathBuf::from(name);
-    std::fs::rename(path, &crashed).map_err(|x| e("rename to .crashed", &x))?;
+    std::fs::hard_link(path, &crashed).map_err(|x| e("keep the original", &x))?;
     std::fs::rename(&tmp, path).map_err(|x| e("put the finished copy in place", &x))?;
     drop(file);
     Ok(Some(Salvaged {
@@ -106,7 +207,7 @@ pub fn salvage_files(files: &[PathBuf]) -> Vec<Result<Salvaged, String>> {
         .collect()
 }
 
-/// The start-up line for one result.
+/// The line for one result.
 pub fn describe(result: &Result<Salvaged, String>) -> String {
     match result {
         Ok(s) => format!(
@@ -117,6 +218,27 @@ pub fn describe(result: &Result<Salvaged, String>) -> String {
         ),
         Err(e) => format!("rtmaster: warning: could not finish a crashed log: {e}"),
     }
+}
+
+/// `rtmaster salvage LOG_DIR`: what the daemon starts at its start, also usable by hand.
+#[derive(Debug, clap::Args)]
+pub struct SalvageArgs {
+    /// The log folder (`log.dir`): every `<session>/<session>_N.mcap` under it is considered.
+    pub log_dir: PathBuf,
+}
+
+pub fn main(args: SalvageArgs) -> Result<(), String> {
+    for w in rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::housekeeping(0)).warnings {
+        eprintln!("rtmaster salvage: warning: {w}");
+    }
+    let results = salvage_files(&candidates(&args.log_dir));
+    for r in &results {
+        eprintln!("{}", describe(r));
+    }
+    if results.iter().any(Result::is_err) {
+        return Err("some crashed logs could not be finished".into());
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -140,8 +262,19 @@ mod tests {
         let live = dir.join("s").join("s_0.mcap");
         // A copy of the live file is what a crash leaves: torn, footer-less, and nobody holds it.
         let torn = dir.join("s").join("s_1.mcap");
+        let foreign_name = dir.join("s").join("copy.mcap");
+        std::fs::copy(&live, &foreign_name).unwrap();
         std::fs::copy(&live, &torn).unwrap();
-        assert_eq!(candidates(&dir), vec![live.clone(), torn.clone()]);
+        assert_eq!(
+            candidates(&dir),
+            vec![live.clone(), torn.clone()],
+            "not copy.mcap"
+        );
+        assert_eq!(
+            salvage_file(&foreign_name).unwrap(),
+            None,
+            "not named like ours"
+        );
         assert_eq!(
             salvage_file(&live).unwrap(),
             None,

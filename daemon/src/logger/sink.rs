@@ -126,8 +126,14 @@ impl McapFile {
     ) -> Result<McapFile, String> {
         let file = File::create(&path).map_err(|e| err(&path, "create", e))?;
         // Held while the file is open, released by the kernel if we die: how the next start
-        // tells a crashed file from a live one (`salvage`).
-        super::salvage::lock_exclusive(&file);
+        // tells a crashed file from a live one (`salvage`). Taken before the first byte.
+        if let Err(e) = super::salvage::lock_for_writing(&file) {
+            eprintln!(
+                "rtmaster: warning: {}: no file lock ({e}): a salvage elsewhere could take this \
+                 live file for a crashed one",
+                path.display()
+            );
+        }
         let size = Arc::new(AtomicU64::new(0));
         buffer.clear();
         buffer.reserve(WRITE_BUFFER_BYTES);

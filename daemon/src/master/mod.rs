@@ -410,6 +410,32 @@ struct Go {
     start_mono_ns: u64,
 }
 
+fn spawn_salvage(log_dir: &std::path::Path) {
+    let exe = match std::env::current_exe() {
+        Ok(exe) => exe,
+        Err(e) => {
+            eprintln!("rtmaster: warning: crashed logs not finished: no path to this program: {e}");
+            return;
+        }
+    };
+    match std::process::Command::new(exe)
+        .arg("salvage")
+        .arg(log_dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+    {
+        Ok(mut child) => {
+            let _ = std::thread::Builder::new()
+                .name("rtmaster-salvage".into())
+                .spawn(move || child.wait());
+        }
+        Err(e) => {
+            eprintln!("rtmaster: warning: crashed logs not finished: cannot start salvage: {e}")
+        }
+    }
+}
+
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
 ///
 /// Order: the RT thread first applies its real-time settings and reports what is in force (the
@@ -560,19 +586,11 @@ pub fn start(
         joint_count: cfg.joint_count(),
     };
     let sup = supervisor::start(&cfg, board.clone(), info)?;
-    // Only now (a second daemon has been refused): finish a crashed predecessor's files, in the
-    // background on CPU 0 so that the start is not delayed by a large file.
+    // Only now (a second daemon has been refused): finish a crashed predecessor's files, in a
+    // child process (`rtmaster salvage`, on CPU 0 at normal priority) so that a large file
+    // neither delays the start nor touches this process's memory map. A thread reaps it.
     if cfg.log.enabled && cfg.log.recover_crashed {
-        use crate::logger::salvage;
-        let files = salvage::candidates(std::path::Path::new(&cfg.log.dir));
-        let _ = std::thread::Builder::new()
-            .name("rtmaster-salvage".into())
-            .spawn(move || {
-                let _ = rtmaster_shared::rt::apply(&RtRequest::housekeeping(0));
-                for r in salvage::salvage_files(&files) {
-                    eprintln!("{}", salvage::describe(&r));
-                }
-            });
+        spawn_salvage(std::path::Path::new(&cfg.log.dir));
     }
     let (sink, drain) = match sink::start(
         &cfg,

@@ -5,7 +5,9 @@
 //! purpose so that all users of one iceoryx2 prefix can share it. Another local user could then
 //! write to it or truncate it and disturb node creation. rtmaster therefore runs iceoryx2 under
 //! its own file prefix, so the segment is rtmaster's alone, refuses a segment another user
-//! created first, and narrows its own to 0600 once the node exists.
+//! created (checked before and after the node is created), and narrows its own to 0600 once the
+//! node exists. Left open: iceoryx2 sets 0666 itself a moment before our chmod; a descriptor
+//! another user opens in that window keeps its access.
 
 use iceoryx2::prelude::{Config, FileName, SemanticString};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
@@ -72,8 +74,10 @@ pub fn refuse_foreign_segments(dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// Narrows our own segments to 0600. Returns the files changed.
+/// Narrows our own segments to 0600 and refuses a foreign one (one created by another user
+/// between [`refuse_foreign_segments`] and the node's creation). Returns the files changed.
 pub fn make_segments_owner_only(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    refuse_foreign_segments(dir)?;
     let me = my_uid();
     let mut changed = Vec::new();
     for path in global_mgmt_segments(dir) {
@@ -143,9 +147,10 @@ mod tests {
         assert!(e.contains(&p.display().to_string()), "{e}");
         assert!(e.contains("uid 65534"), "{e}");
         assert!(
-            make_segments_owner_only(&d).unwrap().is_empty(),
-            "never chmod theirs"
+            make_segments_owner_only(&d).is_err(),
+            "refused after creation too"
         );
+        assert_eq!(mode(&p), 0o666, "and never chmod theirs");
         std::fs::remove_dir_all(d).unwrap();
     }
 
