@@ -141,7 +141,6 @@ impl Logger {
         shared: Arc<Shared>,
         first: McapFile,
     ) -> Logger {
-        let files = vec![first.path.clone()];
         Logger {
             settings,
             info,
@@ -150,10 +149,7 @@ impl Logger {
             shared,
             file: Some(first),
             file_index: 0,
-            summary: LogSummary {
-                files,
-                ..LogSummary::default()
-            },
+            summary: LogSummary::default(),
             cdr: CdrWriter::with_capacity(4096),
             rate_limit: RateLimit::new(DEADLINE_MISS_LIMIT, 1_000_000_000),
             next_diagnostics_ns: 0,
@@ -222,6 +218,11 @@ impl Logger {
             self.fail(e);
         }
         self.queues.closed.store(true, Ordering::Release);
+        // Listed at the end, not pushed at every rotation: a small allocation that outlives
+        // its file splits the heap's free space and RSS crept up by ≈ 30 KB per rotation.
+        self.summary.files = (0..=self.file_index)
+            .map(|i| sink::file_path(&self.settings.session_dir, &self.info.session, i))
+            .collect();
         self.summary.cycle_drops = self.queues.cycle_drops.load(Ordering::Relaxed);
         self.summary.event_drops = self.queues.event_drops.load(Ordering::Relaxed);
         self.summary.logger_cpu_ns = thread_cpu_ns() - cpu_start_ns;
@@ -324,7 +325,6 @@ impl Logger {
             &self.info.session,
             self.file_index,
         );
-        self.summary.files.push(path.clone());
         let mut file = McapFile::create(
             path,
             std::mem::take(&mut self.spare_buffer),

@@ -97,6 +97,15 @@ pub struct EventTally {
 }
 
 impl EventTally {
+    /// Room for every kept event up front: the list fills during the run on the logger thread,
+    /// and growing it there would leave freed blocks behind in its heap.
+    pub fn with_capacity() -> EventTally {
+        EventTally {
+            kept: Vec::with_capacity(MAX_KEPT_EVENTS),
+            ..EventTally::default()
+        }
+    }
+
     pub fn record(&mut self, e: &EventRecord) {
         *self.counts.entry(e.kind as u16).or_insert(0) += 1;
         if self.kept.len() < MAX_KEPT_EVENTS {
@@ -193,7 +202,7 @@ impl Observer {
             total_control_cycles,
             acc: TrackingAccumulator::new(cfg.period_s(), names.len()),
             names,
-            events: EventTally::default(),
+            events: EventTally::with_capacity(),
             csv: w,
             trace_error,
         }
