@@ -458,6 +458,18 @@ pub fn spawn_emulator_watched(joint: &str, prefix: &str, config: Option<&Path>) 
     Watched::spawn(joint, &mut cmd)
 }
 
+/// Runs `cmd` to completion and returns its stdout; panics with both streams if it failed.
+pub fn run_ok(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Every `.mcap` file under `dir` (recursively), sorted.
 pub fn mcap_files(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
@@ -542,13 +554,7 @@ pub const PYTHON_CHECKED_TOPICS: [&str; 4] = [
 /// decodes, one per cycle on per-cycle topics, values equal rtmaster's own decoder's.
 pub fn python_reader_check(file: &Path, csv_dir: &Path, cycles: u32, miss_flood: u32) {
     let run = |cmd: &mut Command| {
-        let out = cmd.output().expect("spawn");
-        assert!(
-            out.status.success(),
-            "{cmd:?} failed:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
+        run_ok(cmd);
     };
     std::fs::create_dir_all(csv_dir).unwrap();
     for topic in PYTHON_CHECKED_TOPICS {

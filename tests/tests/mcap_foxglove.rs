@@ -4,20 +4,9 @@
 //! (`tests/node/foxglove_check.mjs`). Every message must decode and the values must equal
 //! `rtmaster inspect --csv` exactly. Needs `npm ci --prefix tests/node` (.ci/run does it).
 
-use rtmaster_system_tests::{rtmaster_bin, temp_dir};
+use rtmaster_system_tests::{mcap_files, rtmaster_bin, run_ok as run, temp_dir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 /// Column `name` of a CSV written by `inspect --csv`, parsed as f64.
 fn csv_column(path: &Path, name: &str) -> Vec<f64> {
@@ -53,13 +42,7 @@ fn foxglove_readers_open_a_sim_log_and_decode_every_message_to_inspects_values()
         .args(["sim", "--controller", "st-tdc", "--duration", "24"])
         .arg("--log")
         .arg(&dir));
-    let files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .flatten()
-        .flat_map(|session| std::fs::read_dir(session.path()).unwrap().flatten())
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
+    let files = mcap_files(&dir);
     assert_eq!(files.len(), 1, "{files:?}");
     let file = &files[0];
     let out = run(Command::new("node")

@@ -2,21 +2,11 @@
 //! written log and rtmaster's own CSV export of it. Needs `python3 -m pip install mcap
 //! mcap-ros2-support pytest` (.ci/run installs them); missing modules fail the test.
 
-use rtmaster_system_tests::{python_reader_check, rtmaster_bin, temp_dir};
+use rtmaster_system_tests::{python_reader_check, rtmaster_bin, run_ok as run, temp_dir};
 use std::process::Command;
 
 const CYCLES: u32 = 3_000;
 const MISS_FLOOD: u32 = 30;
-
-fn run(cmd: &mut Command) {
-    let out = cmd.output().expect("spawn");
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 #[test]
 fn python_readers_decode_every_message_and_agree_with_inspect_csv() {
