@@ -233,7 +233,12 @@ pub fn start_with(
     let thread = std::thread::Builder::new()
         .name("rtmaster-logger".into())
         .spawn(move || {
-            thread::become_background_on_cpu0();
+            // Normal priority off the RT core even if started from an RT thread (threads
+            // inherit SCHED_FIFO; under systemd every thread starts FIFO 80 on CPU 1).
+            let request = rtmaster_shared::rt::RtRequest::housekeeping(0);
+            for w in rtmaster_shared::rt::apply(&request).warnings {
+                eprintln!("rtmaster: warning: logger thread setting refused: {w}");
+            }
             let first = McapFile::create(
                 sink::file_path(&session_dir, &info.session, 0),
                 Vec::with_capacity(sink::WRITE_BUFFER_BYTES),

@@ -118,20 +118,6 @@ fn thread_cpu_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// Normal priority even if started from an RT thread (threads inherit SCHED_FIFO), and off the
-/// RT core when allowed. Refusal (one CPU, cgroup limits) is harmless.
-pub(crate) fn become_background_on_cpu0() {
-    // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it; the calls only read their
-    // arguments and act on the calling thread.
-    unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        let _ = libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(0, &mut set);
-        let _ = libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
-
 impl Logger {
     pub fn new(
         settings: Settings,

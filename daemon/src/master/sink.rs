@@ -321,18 +321,8 @@ pub fn start(
         let session_dir = dir.join(&info.session);
         let observer = Arc::new(Mutex::new(Some(observer)));
         let (oc, oe) = (observer.clone(), observer.clone());
-        let mut stepped_down = false;
+        // The logger thread steps down to SCHED_OTHER on CPU 0 itself (`logger::start_with`).
         let hooks = Hooks {
-            // First pass only: the logger thread steps down to SCHED_OTHER on CPU 0 (under
-            // systemd every thread starts FIFO 80 on CPU 1); one warning if that is refused.
-            before_drain: Box::new(move || {
-                if !stepped_down {
-                    stepped_down = true;
-                    for w in apply(&RtRequest::housekeeping(0)).warnings {
-                        eprintln!("rtmaster: warning: logger thread setting refused: {w}");
-                    }
-                }
-            }),
             // The mutex is only ever taken on the logger thread (and once after it ended).
             on_cycle: Box::new(move |r| {
                 if let Some(o) = oc.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
@@ -345,6 +335,7 @@ pub fn start(
                 }
             }),
             late_metadata: emulator_rt_metadata(board.clone(), cfg),
+            ..Hooks::default()
         };
         let (producer, handle) = logger::start_with(cfg, dir, info, hooks)
             .map_err(|e| format!("cannot start the MCAP log in {}: {e}", dir.display()))?;
