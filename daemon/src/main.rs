@@ -2,12 +2,11 @@
 
 mod launch;
 mod master;
-mod plot;
 mod sdnotify;
 mod sim;
 
 use clap::{Parser, Subcommand};
-use rtmaster::{inspect, logger};
+use rtmaster::{inspect, logger, plot};
 use rtmaster_shared::config::{Config, DEFAULT_TOML};
 use std::process::ExitCode;
 

@@ -1,6 +1,17 @@
-//! PNG line charts (plotters), shared by `sim --report` and `inspect --plot`.
+//! PNG figures (plotters), shared by `sim --report` and `inspect --plot`.
+//!
+//! Every panel keeps its legend in a column to the right of the plot, so a legend can never sit
+//! on the data, and every time plot draws the log's events as vertical dashed lines named in that
+//! legend, so a spike can be tied to the bus event under it.
+//!
+//! Font sizes are not free: plotters' TrueType path rasterises each glyph into a square of the
+//! font size with the pen at its left edge, and at 13 px DejaVu Sans loses most of its "j" (the
+//! "joint" legends of the first report figures). [`LEGEND_FONT_PX`] and [`AXIS_FONT_PX`] are
+//! sizes that render every glyph of our labels; a test guards them.
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// One named series of (x, y) points.
@@ -9,7 +20,15 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
 }
 
-const COLORS: [RGBColor; 6] = [
+/// A vertical marker at a time: one event of the log (`kind` as logged, e.g. `JointLost`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Marker {
+    pub time_s: f64,
+    pub kind: String,
+}
+
+/// Series colours in order: the first series of every panel is blue, the second red, …
+pub const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -18,53 +37,180 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-/// Draw stacked panels sharing the x axis; each panel has its own y label and series.
+pub const LEGEND_FONT_PX: f64 = 15.0;
+pub const AXIS_FONT_PX: f64 = 15.0;
+const TITLE_FONT_PX: f64 = 22.0;
+pub const LEGEND_WIDTH_PX: u32 = 250;
+pub const FIGURE_WIDTH_PX: u32 = 1300;
+const PANEL_HEIGHT_PX: u32 = 260;
+
+/// The colour of an event kind's markers: faults dark, losses red, recoveries green, timing
+/// orange, bookkeeping grey, so a reader knows the kind before reading the legend.
+pub fn marker_color(kind: &str) -> RGBColor {
+    match kind {
+        "JointLost" => RGBColor(200, 0, 0),
+        "JointRecovered" => RGBColor(0, 150, 60),
+        "QuickStop" => RGBColor(150, 0, 150),
+        "DeadlineMissed" => RGBColor(240, 140, 0),
+        "ControllerFault" | "Diverged" | "LogWriteFailed" => RGBColor(0, 0, 0),
+        "RunStarted" | "RunFinished" => RGBColor(130, 130, 130),
+        "JointStateChanged" => RGBColor(0, 120, 200),
+        _ => RGBColor(140, 90, 40),
+    }
+}
+
+fn e(err: impl std::fmt::Display) -> String {
+    format!("plot: {err}")
+}
+
+/// The finite bounds of the points, widened when degenerate.
+fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> Option<(f64, f64, f64, f64)> {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    (x0 <= x1).then_some((x0, x1, y0, y1))
+}
+
+/// Legend rows: (sample style, text). Drawn top-down in the column right of a panel.
+enum Key {
+    Line(RGBColor),
+    Dashed(RGBColor),
+    Text,
+}
+
+fn draw_legend(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    rows: &[(Key, String)],
+) -> Result<(), String> {
+    let font = ("sans-serif", LEGEND_FONT_PX).into_font();
+    let row_px = (LEGEND_FONT_PX * 1.45) as i32;
+    for (i, (key, text)) in rows.iter().enumerate() {
+        let y = 14 + i as i32 * row_px;
+        let mid = y + (LEGEND_FONT_PX * 0.5) as i32;
+        match key {
+            Key::Line(c) => {
+                area.draw(&PathElement::new(
+                    vec![(6, mid), (30, mid)],
+                    c.stroke_width(3),
+                ))
+                .map_err(e)?;
+            }
+            Key::Dashed(c) => {
+                for x in [6, 16, 26] {
+                    area.draw(&PathElement::new(
+                        vec![(x, mid), (x + 5, mid)],
+                        c.stroke_width(3),
+                    ))
+                    .map_err(e)?;
+                }
+            }
+            Key::Text => {}
+        }
+        let x = if matches!(key, Key::Text) { 6 } else { 38 };
+        area.draw(&Text::new(text.clone(), (x, y), font.clone()))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Draw stacked panels sharing the x axis; each panel has its own y label (with its unit) and
+/// series. No event markers: for plots that are not against time.
 pub fn panels(
     path: &Path,
     title: &str,
     x_label: &str,
     panels: &[(&str, Vec<Series<'_>>)],
 ) -> Result<(), String> {
-    let height = 260 * panels.len() as u32 + 40;
-    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    draw_panels(path, title, x_label, panels, None)
+}
+
+/// As [`panels`], against time, with every marker inside the x range drawn as a dashed vertical
+/// line on every panel and its kind (with how many) in the legend; "events: none" when there are
+/// none, so an empty plot is known to be empty rather than unmarked.
+pub fn time_panels(
+    path: &Path,
+    title: &str,
+    panels: &[(&str, Vec<Series<'_>>)],
+    markers: &[Marker],
+) -> Result<(), String> {
+    draw_panels(path, title, "t [s]", panels, Some(markers))
+}
+
+fn draw_panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    panels: &[(&str, Vec<Series<'_>>)],
+    markers: Option<&[Marker]>,
+) -> Result<(), String> {
+    let height = PANEL_HEIGHT_PX * panels.len() as u32 + 40;
+    let root = BitMapBackend::new(path, (FIGURE_WIDTH_PX, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
     let root = root
-        .titled(title, ("sans-serif", 22))
-        .map_err(|e| e.to_string())?;
+        .titled(title, ("sans-serif", TITLE_FONT_PX))
+        .map_err(e)?;
+    // One x range for all panels, so their time axes line up.
+    let (x0, x1) = bounds(
+        panels
+            .iter()
+            .flat_map(|(_, s)| s.iter().flat_map(|s| s.points)),
+    )
+    .map_or(
+        (0.0, 1.0),
+        |(a, b, _, _)| if b > a { (a, b) } else { (a - 0.5, b + 0.5) },
+    );
+    let shown: Vec<&Marker> = markers
+        .unwrap_or(&[])
+        .iter()
+        .filter(|m| m.time_s >= x0 && m.time_s <= x1)
+        .collect();
+    let mut kinds: BTreeMap<&str, usize> = BTreeMap::new();
+    for m in &shown {
+        *kinds.entry(m.kind.as_str()).or_default() += 1;
+    }
     let areas = root.split_evenly((panels.len(), 1));
-    for (area, (y_label, series)) in areas.iter().zip(panels) {
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for s in series {
-            for &(x, y) in s.points {
-                if x.is_finite() && y.is_finite() {
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-            }
-        }
-        if x0 > x1 {
-            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-        }
+    for (index, (area, (y_label, series))) in areas.iter().zip(panels).enumerate() {
+        let (plot_area, legend_area) = area.split_horizontally(FIGURE_WIDTH_PX - LEGEND_WIDTH_PX);
+        let (mut y0, mut y1) =
+            bounds(series.iter().flat_map(|s| s.points)).map_or((0.0, 1.0), |(_, _, a, b)| (a, b));
         if y1 - y0 < 1e-12 {
             y0 -= 1.0;
             y1 += 1.0;
         }
         let pad = 0.05 * (y1 - y0);
-        let mut chart = ChartBuilder::on(area)
+        let (y0, y1) = (y0 - pad, y1 + pad);
+        let mut chart = ChartBuilder::on(&plot_area)
             .margin(8)
-            .x_label_area_size(35)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-            .map_err(|e| e.to_string())?;
+            .x_label_area_size(40)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(e)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(*y_label)
-            .label_style(("sans-serif", 14))
+            .label_style(("sans-serif", AXIS_FONT_PX))
+            .axis_desc_style(("sans-serif", AXIS_FONT_PX))
             .draw()
-            .map_err(|e| e.to_string())?;
+            .map_err(e)?;
+        for m in &shown {
+            let c = marker_color(&m.kind);
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(m.time_s, y0), (m.time_s, y1)],
+                    6,
+                    4,
+                    c.stroke_width(1),
+                ))
+                .map_err(e)?;
+        }
+        let mut rows = Vec::new();
         for (i, s) in series.iter().enumerate() {
             let color = COLORS[i % COLORS.len()];
             chart
@@ -72,26 +218,139 @@ pub fn panels(
                     s.points.iter().copied().filter(|p| p.1.is_finite()),
                     color.stroke_width(1),
                 ))
-                .map_err(|e| e.to_string())?
-                .label(s.name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
+                .map_err(e)?;
+            rows.push((Key::Line(color), s.name.to_string()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        // The event kinds once, beside the top panel: the lines are the same on every panel.
+        if markers.is_some() && index == 0 {
+            if kinds.is_empty() {
+                rows.push((Key::Text, "events: none".to_string()));
+            }
+            for (kind, n) in &kinds {
+                rows.push((Key::Dashed(marker_color(kind)), format!("{kind} ×{n}")));
+            }
+        }
+        draw_legend(&legend_area, &rows)?;
     }
     root.present()
-        .map_err(|e| format!("writing {}: {e}", path.display()))
+        .map_err(|err| format!("writing {}: {err}", path.display()))
 }
 
-/// Keep at most `max` points by taking every n-th, so a 90 s trace draws quickly.
-pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
-    let step = points.len().div_ceil(max.max(1)).max(1);
-    points.iter().step_by(step).copied().collect()
+/// A vertical line on a histogram: where, its legend text, its colour.
+pub struct VLine<'a> {
+    pub x: f64,
+    pub label: &'a str,
+    pub color: RGBColor,
 }
+
+/// A histogram of `values` in `bins` equal bins over `0..x_max`, counts on a log axis so a
+/// single cycle in the tail is as visible as the bulk; values beyond `x_max` go in the last bin.
+/// `notes`: lines of text under the legend.
+#[allow(clippy::too_many_arguments)]
+pub fn log_histogram(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    bins: usize,
+    x_max: f64,
+    lines: &[VLine<'_>],
+    notes: &[&str],
+) -> Result<(), String> {
+    let bins = bins.max(1);
+    let x_max = if x_max > 0.0 && x_max.is_finite() {
+        x_max
+    } else {
+        1.0
+    };
+    let width = x_max / bins as f64;
+    let mut counts = vec![0u64; bins];
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        counts[((v.max(0.0) / width) as usize).min(bins - 1)] += 1;
+    }
+    let top = counts.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let root = BitMapBackend::new(path, (FIGURE_WIDTH_PX, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root
+        .titled(title, ("sans-serif", TITLE_FONT_PX))
+        .map_err(e)?;
+    let (plot_area, legend_area) = root.split_horizontally(FIGURE_WIDTH_PX - LEGEND_WIDTH_PX);
+    // The bars start below 1 so that a bin holding one cycle still shows.
+    let floor = 0.5;
+    let mut chart = ChartBuilder::on(&plot_area)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(90)
+        .build_cartesian_2d(0.0..x_max, (floor..top * 2.0).log_scale())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("cycles (log scale)")
+        .label_style(("sans-serif", AXIS_FONT_PX))
+        .axis_desc_style(("sans-serif", AXIS_FONT_PX))
+        .draw()
+        .map_err(e)?;
+    let mut rows = vec![(Key::Line(COLORS[0]), format!("{} cycles", values.len()))];
+    // Lines first: a bar in the tail stays visible on top of the line that marks it.
+    for l in lines {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(l.x, floor), (l.x, top * 2.0)],
+                8,
+                4,
+                l.color.stroke_width(2),
+            ))
+            .map_err(e)?;
+        rows.push((Key::Dashed(l.color), l.label.to_string()));
+    }
+    chart
+        .draw_series(
+            counts
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c > 0)
+                .map(|(i, &c)| {
+                    let x = i as f64 * width;
+                    Rectangle::new([(x, floor), (x + width, c as f64)], COLORS[0].filled())
+                }),
+        )
+        .map_err(e)?;
+    rows.extend(notes.iter().map(|n| (Key::Text, n.to_string())));
+    draw_legend(&legend_area, &rows)?;
+    root.present()
+        .map_err(|err| format!("writing {}: {err}", path.display()))
+}
+
+/// Keep at most about `max` points, so a 90 s trace draws quickly: the lowest and the highest
+/// point of each bucket, in time order, so a one-cycle spike survives (every n-th would drop it).
+pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if points.len() <= max.max(2) {
+        return points.to_vec();
+    }
+    let size = points.len().div_ceil((max / 2).max(1));
+    let mut out = Vec::with_capacity(max + 2);
+    for chunk in points.chunks(size) {
+        let finite = || chunk.iter().enumerate().filter(|(_, p)| p.1.is_finite());
+        let lo = finite()
+            .min_by(|a, b| a.1.1.total_cmp(&b.1.1))
+            .map(|(i, _)| i);
+        let hi = finite()
+            .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
+            .map(|(i, _)| i);
+        match (lo, hi) {
+            (Some(a), Some(b)) if a == b => out.push(chunk[a]),
+            (Some(a), Some(b)) => {
+                out.push(chunk[a.min(b)]);
+                out.push(chunk[a.max(b)]);
+            }
+            _ => out.push(chunk[0]),
+        }
+    }
+    out
+}
+
+pub mod png_check;
+
+#[cfg(test)]
+mod tests;
