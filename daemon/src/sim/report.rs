@@ -4,7 +4,8 @@ use super::{DivergenceCheck, SimOutcome, reading, simulate};
 use rtmaster_shared::config::{Config, ControllerKind, ScenarioName, SlidingUnit};
 use serde_json::{Value, json};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::io::IsTerminal as _;
+use std::path::{Path, PathBuf};
 
 /// Paper Table 1: RMS tracking error, 10⁻³ deg, t = 0.5–24 s and (0–0.5 s), joints 1–3.
 pub const PAPER_ST_TDC: [(f64, f64); 3] = [(0.414, 2.522), (0.522, 2.182), (0.379, 2.426)];
@@ -114,21 +115,109 @@ fn readings() -> [Reading; 4] {
     ]
 }
 
+/// The line after which `reproduction.md` is written by hand: regeneration keeps it and
+/// everything after it (e.g. measurements on the real clock, which `sim` cannot make).
+pub const HAND_WRITTEN_MARKER: &str = "<!-- hand-written: kept by sim --report -->";
+
+/// The new generated text, followed by the hand-written tail of `existing` (from the marker line
+/// on), if it has one.
+pub fn keep_hand_written(generated: &str, existing: Option<&str>) -> String {
+    let mut out = generated.to_string();
+    let Some(existing) = existing else {
+        return out;
+    };
+    let mut offset = 0;
+    for line in existing.split_inclusive('\n') {
+        if line.trim_end() == HAND_WRITTEN_MARKER {
+            if !out.ends_with('\n') {
+                out.push('\n');
+            }
+            out.push('\n');
+            out.push_str(&existing[offset..]);
+            break;
+        }
+        offset += line.len();
+    }
+    out
+}
+
+/// Progress of the study on stderr: in place on a terminal, one line per part when piped, so a
+/// log file gets a few lines rather than a screenful of carriage returns.
+struct Progress {
+    done: usize,
+    total: usize,
+    part: String,
+    terminal: bool,
+}
+
+impl Progress {
+    fn new(total: usize) -> Progress {
+        Progress {
+            done: 0,
+            total,
+            part: String::new(),
+            terminal: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// Announce the run about to start: `part` (e.g. "scenario paper, 24 s"), `run` within it.
+    fn step(&mut self, part: &str, run: &str) {
+        self.done += 1;
+        if self.terminal {
+            let line = format!("sim --report [{}/{}] {part}: {run}", self.done, self.total);
+            // Cut to the width of an 80-column terminal: a wrapped line would not update in place.
+            let line: String = line.chars().take(79).collect();
+            eprint!("\r\x1b[K{line}");
+        } else if part != self.part {
+            eprintln!("sim --report [{}/{}] {part}", self.done, self.total);
+        }
+        self.part = part.to_string();
+    }
+
+    fn finish(&self) {
+        if self.terminal {
+            eprintln!();
+        }
+    }
+}
+
+const SCENARIOS: [ScenarioName; 2] = [ScenarioName::Paper, ScenarioName::Upright];
+const DURATIONS_S: [f64; 2] = [24.0, 90.0];
+const DELAYS_US: [u32; 3] = [0, 100, 250];
+
+/// `sim --report DIR`: the study, then every file it wrote, one per line on stdout.
 pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
+    for path in report_files(base, dir)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Runs the study, writes `reproduction.md` (keeping its hand-written part) and the figures into
+/// `dir`, and returns every file written.
+pub fn report_files(base: &Config, dir: &Path) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
+    let runs_per_table = 1 + readings().len();
+    let mut progress = Progress::new(
+        SCENARIOS.len() * DURATIONS_S.len() * runs_per_table
+            + DURATIONS_S.len() * DELAYS_US.len() * 3
+            + 1,
+    );
     let check = DivergenceCheck::default();
     let mut md = String::new();
     md.push_str(include_str!("report_intro.md"));
-    for scenario in [ScenarioName::Paper, ScenarioName::Upright] {
-        for duration in [24.0, 90.0] {
+    for scenario in SCENARIOS {
+        for duration in DURATIONS_S {
             let mut cfg = base.clone().with_scenario(scenario);
             cfg.cycle.duration_s = duration;
+            let part = format!("scenario {}, {duration} s", cfg.scenario().as_str());
             let _ = writeln!(
                 md,
                 "\n## Scenario `{}`, {duration} s\n",
                 cfg.scenario().as_str()
             );
             let _ = writeln!(md, "{}.\n", cfg.scenario().description);
+            progress.step(&part, "TDC");
             let tdc = simulate(&cfg, ControllerKind::Tdc, &check, &mut |_| {});
             let mut rows = vec![("TDC".to_string(), tdc)];
             for (label, unit, filter, ceiling) in readings() {
@@ -138,33 +227,49 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
                 if let Some(ceiling) = ceiling {
                     c.controller.st_tdc.gain_ceiling_kgm2 = ceiling;
                 }
+                let name = format!("ST-TDC, s in {label}");
+                progress.step(&part, &name);
                 rows.push((
-                    format!("ST-TDC, s in {label}"),
+                    name,
                     simulate(&c, ControllerKind::StTdc, &check, &mut |_| {}),
                 ));
             }
             md.push_str(&markdown_table(&cfg, &rows));
         }
     }
-    md.push_str(&delay_study(base, &check));
+    md.push_str(&delay_study(base, &check, &mut progress));
     md.push_str(include_str!("report_conclusions.md"));
+    progress.step("figures", "scenario paper, 24 s, both controllers");
     md.push_str(&super::report_figures::figures(base, dir)?);
+    progress.finish();
     let path = dir.join("reproduction.md");
+    let existing = match std::fs::read_to_string(&path) {
+        Ok(text) => Some(text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => {
+            return Err(format!(
+                "reading {} (to keep its hand-written part): {e}",
+                path.display()
+            ));
+        }
+    };
+    let md = keep_hand_written(&md, existing.as_deref());
     std::fs::write(&path, md).map_err(|e| format!("writing {}: {e}", path.display()))?;
-    println!("wrote {}", path.display());
-    Ok(())
+    let mut written = vec![path];
+    written.extend(super::report_figures::FILES.iter().map(|f| dir.join(f)));
+    Ok(written)
 }
 
 /// What a bus does to the result: the new torque reaches the joint some µs after t_k.
-fn delay_study(base: &Config, check: &DivergenceCheck) -> String {
+fn delay_study(base: &Config, check: &DivergenceCheck, progress: &mut Progress) -> String {
     let mut s = String::from(
         "\n## Transport delay (scenario `paper`)\n\nThe torque computed at t_k reaches the joint d µs later \
          (the previous one acts until then), as on a real bus; `rtmaster sim --torque-delay-us d`. \
          The realtime daemon measures a reply round trip of ≈ 0.1 ms (p50) on this machine.\n\n\
          | duration | delay µs | TDC r_hip / r_knee / r_ankle | ST-TDC, no ceiling | ST-TDC, default ceiling |\n|---|---|---|---|---|\n",
     );
-    for duration in [24.0, 90.0] {
-        for delay_us in [0u32, 100, 250] {
+    for duration in DURATIONS_S {
+        for delay_us in DELAYS_US {
             let mut cfg = base.clone().with_scenario(ScenarioName::Paper);
             cfg.cycle.duration_s = duration;
             let sub = (f64::from(delay_us) * 1e3 / cfg.model.substep_ns as f64).round() as u32;
@@ -181,10 +286,14 @@ fn delay_study(base: &Config, check: &DivergenceCheck) -> String {
                     .collect::<Vec<_>>()
                     .join(" / "),
             };
+            let part = format!("transport delay, {duration} s");
+            progress.step(&part, &format!("{delay_us} µs, TDC"));
             let tdc =
                 super::simulate_with_delay(&cfg, ControllerKind::Tdc, check, sub, &mut |_| {});
+            progress.step(&part, &format!("{delay_us} µs, ST-TDC, no ceiling"));
             let st_free =
                 super::simulate_with_delay(&free, ControllerKind::StTdc, check, sub, &mut |_| {});
+            progress.step(&part, &format!("{delay_us} µs, ST-TDC"));
             let st =
                 super::simulate_with_delay(&cfg, ControllerKind::StTdc, check, sub, &mut |_| {});
             let _ = writeln!(
@@ -302,3 +411,6 @@ fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests;

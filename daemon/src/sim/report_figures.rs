@@ -2,24 +2,26 @@
 //! scenario `paper`, 24 s, the default (filtered) reading.
 
 use super::{DivergenceCheck, simulate};
-use crate::plot::{Series, decimate, panels};
+use crate::plot::{Marker, Series, decimate, time_panels};
 use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG, ScenarioName};
 use rtmaster_shared::units::rad_to_deg;
 use std::path::Path;
 
-/// Per joint of the right leg: gain, error (10⁻³ deg), torque, s against time.
+/// Per joint of the right leg: gain, error (10⁻³ deg), torque, s against time; and the run's
+/// events (a simulation has no bus: only a divergence can happen).
 #[derive(Default)]
 struct Trace {
     gain: [Vec<(f64, f64)>; JOINTS_PER_LEG],
     error_mdeg: [Vec<(f64, f64)>; JOINTS_PER_LEG],
     torque: [Vec<(f64, f64)>; JOINTS_PER_LEG],
     sliding: [Vec<(f64, f64)>; JOINTS_PER_LEG],
+    events: Vec<Marker>,
 }
 
 fn trace(cfg: &Config, kind: ControllerKind) -> Trace {
     let mut t = Trace::default();
     let period = cfg.period_s();
-    simulate(cfg, kind, &DivergenceCheck::default(), &mut |r| {
+    let outcome = simulate(cfg, kind, &DivergenceCheck::default(), &mut |r| {
         let time = r.cycle as f64 * period;
         for (i, j) in r.joints().iter().take(JOINTS_PER_LEG).enumerate() {
             t.gain[i].push((time, j.gain_kgm2));
@@ -28,6 +30,10 @@ fn trace(cfg: &Config, kind: ControllerKind) -> Trace {
             t.sliding[i].push((time, j.sliding));
         }
     });
+    t.events.extend(outcome.divergence.map(|d| Marker {
+        time_s: d.time_s,
+        kind: "Diverged".into(),
+    }));
     t
 }
 
@@ -41,19 +47,33 @@ fn window(points: &[(f64, f64)], t0: f64, t1: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The figures' file names, in the order they are written.
+pub const FILES: [&str; 4] = [
+    "fig5_gains.png",
+    "fig6_transient.png",
+    "fig7_sliding.png",
+    "fig8_errors_torques.png",
+];
+
+/// Writes [`FILES`] into `dir`; returns their markdown.
 pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
     let mut cfg = base.clone().with_scenario(ScenarioName::Paper);
     cfg.cycle.duration_s = 24.0;
     let st = trace(&cfg, ControllerKind::StTdc);
     let tdc = trace(&cfg, ControllerKind::Tdc);
+    let events: Vec<Marker> = st.events.iter().chain(&tdc.events).cloned().collect();
     let max = 6000;
-    let mut md =
-        String::from("\n## Figures (scenario `paper`, 24 s, right leg, default reading)\n\n");
+    let mut md = String::from(
+        "\n## Figures (scenario `paper`, 24 s, right leg, default reading)\n\n\
+         Each legend sits beside its plot. Dashed vertical lines mark the run's events, named in the \
+         top legend; a simulation has no bus, so only a divergence could appear, and \
+         \"events: none\" says there was none.\n\n",
+    );
 
     // Fig. 5: the ST-TDC gains.
     let g: Vec<Vec<(f64, f64)>> = st.gain.iter().map(|p| decimate(p, max)).collect();
     let fig5 = [(
-        "M̄ [kg m²]",
+        "gain Mbar [kg m²]",
         (0..3)
             .map(|i| Series {
                 name: ROLES[i],
@@ -61,11 +81,11 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             })
             .collect(),
     )];
-    panels(
-        &dir.join("fig5_gains.png"),
-        "ST-TDC gains M̄ (cf. paper Fig. 5)",
-        "t [s]",
+    time_panels(
+        &dir.join(FILES[0]),
+        "ST-TDC gains Mbar (cf. paper Fig. 5)",
         &fig5,
+        &events,
     )?;
     md.push_str("![ST-TDC gains](fig5_gains.png)\n\nFig. 5 counterpart: the self-tuned gains.\n\n");
 
@@ -81,7 +101,7 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
     );
     let fig6 = [
         (
-            "M̄ [kg m²]",
+            "gain Mbar [kg m²]",
             vec![
                 Series {
                     name: "ST-TDC",
@@ -94,7 +114,7 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             ],
         ),
         (
-            "e [1e-3 deg]",
+            "e [10⁻³ deg]",
             vec![
                 Series {
                     name: "ST-TDC",
@@ -120,11 +140,11 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             ],
         ),
     ];
-    panels(
-        &dir.join("fig6_transient.png"),
+    time_panels(
+        &dir.join(FILES[1]),
         "Transient t = 0–0.5 s, joint 1 (cf. paper Fig. 6)",
-        "t [s]",
         &fig6,
+        &events,
     )?;
     md.push_str("![transient](fig6_transient.png)\n\nFig. 6 counterpart: gain, error and torque of joint 1 during the first 0.5 s.\n\n");
 
@@ -132,20 +152,23 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
     let s: Vec<Vec<(f64, f64)>> = st.sliding.iter().map(|p| decimate(p, max)).collect();
     let unit = cfg.controller.st_tdc.sliding_unit.as_str();
     let label = format!("s [{unit}/s]");
-    let fig7 = [(
-        label.as_str(),
-        (0..3)
-            .map(|i| Series {
-                name: ROLES[i],
-                points: &s[i],
-            })
-            .collect(),
-    )];
-    panels(
-        &dir.join("fig7_sliding.png"),
+    // One panel per joint: drawn over each other, the three noisy traces hide all but the last.
+    let fig7: Vec<(&str, Vec<Series>)> = (0..3)
+        .map(|i| {
+            (
+                label.as_str(),
+                vec![Series {
+                    name: ROLES[i],
+                    points: &s[i],
+                }],
+            )
+        })
+        .collect();
+    time_panels(
+        &dir.join(FILES[2]),
         "ST-TDC sliding variables (cf. paper Fig. 7)",
-        "t [s]",
         &fig7,
+        &events,
     )?;
     md.push_str("![sliding variables](fig7_sliding.png)\n\nFig. 7 counterpart: s of each joint under ST-TDC.\n\n");
 
@@ -161,9 +184,9 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
         data.push([decimate(&st.torque[i], max), decimate(&tdc.torque[i], max)]);
     }
     let labels = [
-        "e₁ [1e-3 deg]",
-        "e₂ [1e-3 deg]",
-        "e₃ [1e-3 deg]",
+        "e₁ [10⁻³ deg]",
+        "e₂ [10⁻³ deg]",
+        "e₃ [10⁻³ deg]",
         "τ₁ [N m]",
         "τ₂ [N m]",
         "τ₃ [N m]",
@@ -187,11 +210,11 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             )
         })
         .collect();
-    panels(
-        &dir.join("fig8_errors_torques.png"),
+    time_panels(
+        &dir.join(FILES[3]),
         "Tracking errors and torques (cf. paper Fig. 8)",
-        "t [s]",
         &fig8,
+        &events,
     )?;
     md.push_str("![errors and torques](fig8_errors_torques.png)\n\nFig. 8 counterpart: tracking errors and control inputs, both controllers.\n");
     Ok(md)
