@@ -44,6 +44,9 @@ enum Command {
     Status(master::StatusArgs),
     /// Ask the running daemon to stop (joints to SAFE-OP, log finished).
     Stop(master::StatusArgs),
+    /// One joint's emulator, as the `joint-emulator` binary: what `launch` starts per joint.
+    #[command(hide = true)]
+    JointEmulator(joint_emulator::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -73,6 +76,8 @@ fn config_main(args: ConfigArgs) -> Result<(), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        // Prints and exits as the standalone binary does (its own error prefix).
+        Command::JointEmulator(a) => return joint_emulator::main(a),
         Command::Run(a) => master::main(a),
         Command::Launch(a) => launch::main(a),
         Command::Sim(a) => sim::main(a),

@@ -12,6 +12,12 @@ use std::time::{Duration, Instant};
 /// What an emulator prints before its `RtReport` line.
 const RT_MARK: &str = ": rt: ";
 
+/// The program that runs one joint: `exe leading_args… --joint J --prefix P [--config C] extra…`.
+pub struct EmulatorProgram {
+    pub exe: PathBuf,
+    pub leading_args: Vec<String>,
+}
+
 pub struct Children {
     procs: Vec<(String, Child)>,
     board: Arc<Board>,
@@ -28,15 +34,20 @@ impl Children {
     /// Start the emulator for `joint` (bus index `index`) with `extra` arguments.
     pub fn spawn(
         &mut self,
-        exe: &PathBuf,
+        program: &EmulatorProgram,
         joint: &str,
         index: usize,
         config: Option<&Path>,
         prefix: &str,
         extra: &[String],
     ) -> Result<(), String> {
+        let exe = &program.exe;
         let mut cmd = Command::new(exe);
-        cmd.arg("--joint").arg(joint).arg("--prefix").arg(prefix);
+        cmd.args(&program.leading_args)
+            .arg("--joint")
+            .arg(joint)
+            .arg("--prefix")
+            .arg(prefix);
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }

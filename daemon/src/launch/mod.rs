@@ -1,10 +1,10 @@
-//! `rtmaster launch`: the daemon (in this process) plus one `joint-emulator` process per joint,
+//! `rtmaster launch`: the daemon (in this process) plus one joint-emulator process per joint,
 //! live progress on a terminal, a timing summary and the results at the end.
 
 mod children;
 
 use crate::master;
-use children::Children;
+use children::{Children, EmulatorProgram};
 use rtmaster_shared::bus::ServiceNames;
 use rtmaster_shared::record::EventKind;
 use std::io::{IsTerminal, Write};
@@ -17,7 +17,8 @@ pub struct Args {
     /// Everything `rtmaster run` takes: the daemon runs in this process.
     #[command(flatten)]
     pub run: master::Args,
-    /// The joint-emulator binary (default: next to this executable).
+    /// A joint-emulator binary (or wrapper) to run per joint, given the standalone binary's
+    /// arguments (default: this executable's own `joint-emulator` subcommand).
     #[arg(long, value_name = "FILE")]
     pub emulator: Option<PathBuf>,
     /// `JOINT_NAME:CYCLE:COUNT:DELAY_US`: passed to that joint's emulator as
@@ -56,27 +57,27 @@ fn slow_replies(
     Ok(out)
 }
 
-fn emulator_path(given: Option<PathBuf>) -> Result<PathBuf, String> {
-    if let Some(p) = given {
-        return Ok(p);
+/// Which program runs a joint: by default this very executable with its hidden `joint-emulator`
+/// subcommand (so `cargo run -p rtmaster -- launch` needs no second binary), else `--emulator FILE`
+/// with the standalone binary's arguments.
+fn emulator_program(given: Option<PathBuf>) -> Result<EmulatorProgram, String> {
+    if let Some(exe) = given {
+        return Ok(EmulatorProgram {
+            exe,
+            leading_args: Vec::new(),
+        });
     }
     let exe = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
-    let dir = exe.parent().ok_or("executable has no folder")?;
-    for candidate in [dir.join("joint-emulator"), dir.join("../joint-emulator")] {
-        if candidate.is_file() {
-            return Ok(candidate);
-        }
-    }
-    Err(format!(
-        "joint-emulator not found next to {} (build it, or pass --emulator)",
-        exe.display()
-    ))
+    Ok(EmulatorProgram {
+        exe,
+        leading_args: vec!["joint-emulator".into()],
+    })
 }
 
 pub fn main(args: Args) -> Result<(), String> {
     let (cfg, kind, clock) = args.run.configure()?;
     let inject = args.run.inject.resolve(&cfg)?;
-    let emulator = emulator_path(args.emulator)?;
+    let emulator = emulator_program(args.emulator)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
     let total = cfg.cycle_count();

@@ -1,0 +1,152 @@
+//! `joint-emulator`: one emulated joint controller on the bus.
+//!
+//! A library with a thin binary (`src/main.rs`): `rtmaster launch` runs this same code in child
+//! processes of its own executable (`rtmaster joint-emulator --joint …`, one process per joint), so
+//! the README's first command needs no second binary; the standalone `joint-emulator` stays for
+//! `rtmaster run` set-ups, systemd units and the system tests. See docs/design.md.
+//!
+//! It sleeps until the master's frame wakes it (event listener, `ppoll` bounded by the watchdog),
+//! takes the newest frame of its leg, runs its drive's state machines, integrates its replica of the
+//! leg to the next sync instant and publishes its physics state and its reply. Nothing else runs
+//! on the cyclic path; the mailbox is only answered between frames.
+
+mod bus_io;
+mod drive;
+mod joint;
+mod replica;
+
+use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "joint-emulator",
+    version,
+    about = "One emulated joint: drive state machines, watchdog, encoder and a replica of its leg"
+)]
+pub struct Args {
+    /// Joint name as in the configuration (e.g. r_knee_pitch).
+    #[arg(long)]
+    joint: String,
+    /// Configuration file (default: the built-in one).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Service prefix (overrides bus.service_prefix).
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Fault injection: `CYCLE:COUNT:DELAY_US` delays the replies to frames CYCLE..CYCLE+COUNT−1
+    /// (bus cycle numbers, as in the frame) until DELAY_US after the frame's sync time, so the
+    /// master sees them late (use more than one period). See docs/performance.md.
+    #[arg(long, value_name = "CYCLE:COUNT:DELAY_US", hide = true, value_parser = SlowReply::parse)]
+    inject_slow_reply: Option<SlowReply>,
+}
+
+/// `--inject-slow-reply`: which frames get a late reply, and how late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SlowReply {
+    pub first_cycle: u64,
+    pub count: u64,
+    pub delay_ns: u64,
+}
+
+impl SlowReply {
+    fn parse(s: &str) -> Result<SlowReply, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let [c, n, d] = parts[..] else {
+            return Err(format!("{s:?}: expected CYCLE:COUNT:DELAY_US"));
+        };
+        let num = |what: &str, v: &str| {
+            v.parse::<u64>()
+                .map_err(|_| format!("{s:?}: {what} {v:?} is not a whole number"))
+        };
+        Ok(SlowReply {
+            first_cycle: num("CYCLE", c)?,
+            count: num("COUNT", n)?,
+            delay_ns: num("DELAY_US", d)?.saturating_mul(1000),
+        })
+    }
+
+    /// True if the reply to frame `cycle` is to be delayed.
+    pub fn covers(&self, cycle: u64) -> bool {
+        cycle >= self.first_cycle && cycle - self.first_cycle < self.count
+    }
+}
+
+/// Who this process is on the bus.
+pub struct JointSpec {
+    pub name: String,
+    pub leg: usize,
+    pub in_leg: usize,
+    pub bus_index: usize,
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
+    if let Some(p) = args.prefix {
+        cfg.bus.service_prefix = p;
+    }
+    let (leg, in_leg) = cfg.find_joint(&args.joint).ok_or_else(|| {
+        let known: Vec<&str> = cfg.joint_names().collect();
+        format!(
+            "joint {:?} is not in the configuration (known: {})",
+            args.joint,
+            known.join(", ")
+        )
+    })?;
+    let spec = JointSpec {
+        name: args.joint.clone(),
+        leg,
+        in_leg,
+        bus_index: leg * JOINTS_PER_LEG + in_leg,
+    };
+    rtmaster_shared::rt::signals::install_signal_handlers();
+    // The whole emulator is one thread: its loop is the thread that asks for FIFO and pinning.
+    let report =
+        rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::emulator(&cfg.realtime));
+    for w in &report.warnings {
+        eprintln!(
+            "joint-emulator {}: warning: real-time setting refused, carrying on: {w}",
+            spec.name
+        );
+    }
+    // One line `launch` collects (prefix `rt: `) for its summary and `rtmaster status`.
+    eprintln!("joint-emulator {}: rt: {report}", spec.name);
+    bus_io::serve(&cfg, &spec, args.inject_slow_reply)
+}
+
+/// The whole process: parse done, run, report. Both the `joint-emulator` binary and
+/// `rtmaster joint-emulator` end here, so the two print and exit alike.
+pub fn main(args: Args) -> ExitCode {
+    let name = args.joint.clone();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("joint-emulator {name}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SlowReply;
+
+    #[test]
+    fn slow_reply_covers_count_frames_from_cycle() {
+        let s = SlowReply::parse("600:4:1500").unwrap();
+        assert_eq!(
+            s,
+            SlowReply {
+                first_cycle: 600,
+                count: 4,
+                delay_ns: 1_500_000
+            }
+        );
+        let covered: Vec<u64> = (590..610).filter(|&k| s.covers(k)).collect();
+        assert_eq!(covered, [600, 601, 602, 603]);
+        assert!(SlowReply::parse("600:4").is_err());
+        assert!(SlowReply::parse("600:4:1.5").is_err());
+        assert!(SlowReply::parse("a:4:1500").is_err());
+    }
+}
