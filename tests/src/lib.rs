@@ -47,6 +47,20 @@ pub fn emulator_bin() -> PathBuf {
     binary("joint-emulator")
 }
 
+/// `rtmaster` started in the tests' scratch folder (`target/tmp/system-tests`), so a run with the
+/// default `log.dir = "runs"` (relative) logs there and never into the repository, which is where
+/// the tests' working directory (`tests/`) is.
+pub fn rtmaster() -> Command {
+    let scratch = profile_dir()
+        .parent()
+        .expect("target folder")
+        .join("tmp/system-tests");
+    std::fs::create_dir_all(&scratch).expect("scratch folder");
+    let mut cmd = Command::new(rtmaster_bin());
+    cmd.current_dir(scratch);
+    cmd
+}
+
 /// A service prefix no other test (or run) uses.
 pub fn unique_prefix(test: &str) -> String {
     let nanos = std::time::SystemTime::now()

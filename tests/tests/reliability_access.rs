@@ -12,7 +12,7 @@ use std::time::Duration;
 fn start(prefix: &str) -> (Watched, Vec<Watched>) {
     let d = Watched::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args(["run", "--duration", "30", "--prefix", prefix]),
+        rtmaster().args(["run", "--duration", "30", "--prefix", prefix]),
     );
     let joints = joint_names();
     let emus: Vec<Watched> = joints

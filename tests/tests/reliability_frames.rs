@@ -294,7 +294,7 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
     let names = ServiceNames::new(&prefix);
     let mut d = Watched::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args([
+        rtmaster().args([
             "run",
             "--duration",
             "30",

@@ -81,7 +81,7 @@ fn loaded_cores_no_crash_misses_counted_and_reported() {
     let load = Load::start();
     std::thread::sleep(Duration::from_millis(300));
     let prefix = unique_prefix("rel_load");
-    let out = Command::new(rtmaster_bin())
+    let out = rtmaster()
         .args([
             "launch",
             "--duration",

@@ -9,7 +9,7 @@ const OPERATION_ENABLED: &str = "4";
 const QUICK_STOP_ACTIVE: &str = "5";
 
 fn launch_lockstep(prefix: &str, csv: &std::path::Path) -> String {
-    let out = Command::new(rtmaster_bin())
+    let out = rtmaster()
         .args([
             "launch",
             "--clock",
@@ -91,7 +91,7 @@ fn killed_joint_is_lost_others_quick_stop_and_restart_recovers() {
     let prefix = unique_prefix("kill_joint");
     let mut daemon = Proc::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args([
+        rtmaster().args([
             "run",
             "--duration",
             "30",
@@ -178,7 +178,7 @@ fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
     let prefix = unique_prefix("kill_daemon");
     let mut daemon = Proc::spawn(
         "rtmaster",
-        Command::new(rtmaster_bin()).args(["run", "--duration", "30", "--prefix", &prefix]),
+        rtmaster().args(["run", "--duration", "30", "--prefix", &prefix]),
     );
     let joints = joint_names();
     let mut emus: Vec<Proc> = joints.iter().map(|j| spawn_emulator(j, &prefix)).collect();
@@ -191,7 +191,7 @@ fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
     })
     .expect("every joint reaches operation enabled");
 
-    let second = Command::new(rtmaster_bin())
+    let second = rtmaster()
         .args(["run", "--duration", "1", "--prefix", &prefix])
         .output()
         .unwrap();
@@ -209,7 +209,7 @@ fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
     daemon.kill();
     // Watchdog 100 ms; the emulators say when it fires. Give the (noisy) machine ample time.
     std::thread::sleep(Duration::from_millis(1500));
-    let again = Command::new(rtmaster_bin())
+    let again = rtmaster()
         .args([
             "run",
             "--duration",
