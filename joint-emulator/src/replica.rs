@@ -1,4 +1,4 @@
-//! The joint's replica of its whole leg ("full replica", notes/control.md).
+//! The joint's replica of its whole leg ("full replica", docs/control-notes.md).
 //!
 //! On frame k the leg-mates' copies are reset to the states their owners published for t_k, the
 //! whole leg is integrated to t_{k+1} with every joint's command of the frame, and only the own

@@ -2,7 +2,7 @@
 //!
 //! `ArrayQueue::push` is a couple of atomic operations on memory allocated (and touched) before
 //! the loop starts: no allocation, no lock, no syscall, no waiting on the logger thread. A
-//! blocking channel would make every push take a mutex and wake a futex (notes/mcap.md).
+//! blocking channel would make every push take a mutex and wake a futex (docs/logging.md, "Why a lock-free queue").
 
 use crossbeam::queue::ArrayQueue;
 use rtmaster_shared::record::{CycleRecord, EventRecord};

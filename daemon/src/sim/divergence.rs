@@ -35,7 +35,7 @@ pub struct DivergenceCheck {
     /// |e| beyond this is divergence, rad.
     pub error_bound_rad: f64,
     /// Declare divergence when M̄ exceeds this multiple of the joint's effective inertia
-    /// 1/(M⁻¹)_ii (2 is the single-joint TDE stability limit, notes/control.md).
+    /// 1/(M⁻¹)_ii (2 is the single-joint TDE stability limit, docs/control-notes.md).
     pub gain_bound_factor: f64,
 }
 

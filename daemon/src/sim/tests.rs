@@ -43,7 +43,7 @@ fn paper_scenario_reproduces_table_1_ordering_and_gain_range() {
 
 #[test]
 fn tdc_matches_the_independent_reference_simulation() {
-    // notes/control.md: TDC in scenario paper, RMS after 0.5 s 6.42 / 5.43 / 3.87 ·10⁻³ deg (±0.01 by
+    // docs/control-notes.md: TDC in scenario paper, RMS after 0.5 s 6.42 / 5.43 / 3.87 ·10⁻³ deg (±0.01 by
     // encoder seed); a model of the same leg must land within a few tens of percent.
     let tdc = run(&Config::default_config(), ControllerKind::Tdc);
     for (row, reference) in tdc.table.joints.iter().zip([6.42, 5.43, 3.87]) {

@@ -1,4 +1,4 @@
-//! The joint-to-joint simulation channel of one leg (full-replica physics, notes/control.md).
+//! The joint-to-joint simulation channel of one leg (full-replica physics, docs/control-notes.md).
 //! Never read by the master: a real leg couples its joints through the mechanics, not the bus.
 
 use iceoryx2::prelude::ZeroCopySend;

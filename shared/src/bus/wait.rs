@@ -1,6 +1,6 @@
 //! The only syscalls the cyclic exchange makes besides iceoryx2's own: reading the monotonic clock,
 //! sleeping to an absolute deadline, and waiting on a listener's descriptor with a sub-ms bound
-//! (iceoryx2's own timed waits round up to whole milliseconds or jiffies, notes/iceoryx2.md).
+//! (iceoryx2's own timed waits round up to whole milliseconds or jiffies, docs/iceoryx2.md).
 
 /// CLOCK_MONOTONIC in ns (vDSO: no kernel entry).
 pub fn monotonic_ns() -> u64 {

@@ -154,7 +154,7 @@ pub enum SlidingUnit {
 }
 
 impl SlidingUnit {
-    /// c_u of notes/control.md: s = c_u (e_dot + lambda e).
+    /// c_u of docs/control-notes.md: s = c_u (e_dot + lambda e).
     pub fn factor(self) -> f64 {
         match self {
             SlidingUnit::Rad => 1.0,

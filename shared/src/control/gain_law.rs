@@ -1,5 +1,5 @@
 //! The ST-TDC gain dynamics, paper eq. (18), discretised every period L:
-//! m_k = max(σ, m_{k−1} + L κ |s_k| sgn(|s_k| − δ))          (law "clamped", notes/control.md step 3)
+//! m_k = max(σ, m_{k−1} + L κ |s_k| sgn(|s_k| − δ))          (law "clamped", docs/control-notes.md step 3)
 //! or, literally, ṁ = κ|s| sgn(|s| − δ) if m > σ, else ṁ = σ  (law "literal").
 //! s may pass a first-order low-pass in this path only (the control law always uses the raw s).
 

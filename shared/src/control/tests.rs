@@ -5,7 +5,7 @@ use crate::trajectory::Setpoint;
 const L: f64 = 1e-3;
 const LAMBDA: f64 = 24.0;
 
-/// notes/control.md: summing eq. (12) with constant M̄ telescopes the acceleration terms, leaving the
+/// docs/control-notes.md: summing eq. (12) with constant M̄ telescopes the acceleration terms, leaving the
 /// discrete PID τ_k = τ_0 + (M̄/L)[(ė_k − ė_0) + 2λ(e_k − e_0) + λ² L Σ_{j=1..k} e_j] for a fixed
 /// setpoint, i.e. K_D = M̄/L, K_P = 2λM̄/L, K_I = λ²M̄/L — whatever the measurements are.
 #[test]

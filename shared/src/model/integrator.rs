@@ -1,7 +1,7 @@
 //! Semi-implicit Euler at a fixed sub-step with switch-model stick–slip, for one leg.
 //!
 //! M(q) and C q̇ + g are re-evaluated at every sub-step: freezing them over a period acts like negative
-//! damping (notes/control.md). A joint whose velocity crosses zero is locked; each sub-step solves the
+//! damping (docs/control-notes.md). A joint whose velocity crosses zero is locked; each sub-step solves the
 //! coupled system with the locked joints' columns of M replaced by −e_i, which yields the holding
 //! friction of each locked joint together with the others' accelerations; a joint is released when its
 //! holding torque exceeds the static level, and the system is solved again.
@@ -66,7 +66,7 @@ impl LegModel {
     }
 
     /// Smallest effective inertia 1 / (M⁻¹)_ii of joint i at q: what a TDC gain is compared with
-    /// (single-joint stability needs M̄ < 2 J_eff, notes/control.md).
+    /// (single-joint stability needs M̄ < 2 J_eff, docs/control-notes.md).
     pub fn effective_inertia_kgm2(&self, q: &Vector3<f64>, i: usize) -> f64 {
         match self.dynamics.mass_matrix(q).try_inverse() {
             Some(inv) => 1.0 / inv[(i, i)],

@@ -1,7 +1,7 @@
 //! The leg model: planar 3-link chain dynamics, friction with stick–slip, encoder, integrator.
 //!
 //! One implementation serves `rtmaster sim` (the whole robot in one process) and every joint
-//! emulator (its leg's "full replica", notes/control.md), so the two give the same numbers.
+//! emulator (its leg's "full replica", docs/control-notes.md), so the two give the same numbers.
 
 mod dynamics;
 mod encoder;

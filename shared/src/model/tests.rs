@@ -16,7 +16,7 @@ fn frictionless(mut cfg: Config) -> Config {
 
 #[test]
 fn mass_matrix_at_zero_matches_hand_computed_coman_values() {
-    // notes/control.md: at q = 0 without rotors diag(M) = 0.486 / 0.0856 / 0.00288, M12 = 0.183.
+    // docs/control-notes.md: at q = 0 without rotors diag(M) = 0.486 / 0.0856 / 0.00288, M12 = 0.183.
     let mut cfg = upright();
     for d in &mut cfg.robot.drives {
         d.reflected_rotor_inertia_kgm2 = 0.0;
