@@ -38,7 +38,8 @@ enum Command {
     /// Feed synthetic records through the logger (crash tests, benchmark).
     #[command(hide = true)]
     LogSelftest(logger::selftest::Args),
-    /// Configuration tools.
+    /// Configuration tools (with no flag: this help, exit status 2).
+    #[command(arg_required_else_help = true)]
     Config(ConfigArgs),
     /// Ask the running daemon for joint states, WKC, latency and misses.
     Status(master::StatusArgs),
@@ -66,9 +67,6 @@ fn config_main(args: ConfigArgs) -> Result<(), String> {
     if let Some(path) = args.check {
         Config::load(&path).map_err(|e| e.to_string())?;
         println!("{}: ok", path.display());
-    }
-    if !args.print_default {
-        return Ok(());
     }
     Ok(())
 }

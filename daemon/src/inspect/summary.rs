@@ -56,6 +56,12 @@ pub struct EventLine {
     pub text: String,
 }
 
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct WindowBounds {
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub files: Vec<FileSummary>,
@@ -72,7 +78,10 @@ pub struct Summary {
     pub cycles_missing: u64,
     /// Up to 20 gaps as [first missing, last missing].
     pub gaps: Vec<[u64; 2]>,
+    /// Messages per topic in the whole log: the time window does not apply to these counts.
     pub messages_per_topic: BTreeMap<String, u64>,
+    /// The `--from`/`--to` window the other numbers are for, s since the run's start (null: none).
+    pub window_s: Option<WindowBounds>,
     /// The largest `log_drops_total` any logged cycle (or the end record) carries.
     pub log_drops_total: u64,
     pub wkc_complete: u64,
@@ -252,6 +261,7 @@ impl Builder {
             cycles_missing: missing,
             gaps,
             messages_per_topic: info.topic_counts.clone(),
+            window_s: None,
             log_drops_total: self.drops_max.max(end_drops),
             wkc_complete: self.wkc[2],
             wkc_incomplete: self.wkc[1],
@@ -294,7 +304,14 @@ pub fn summarise_path(path: &Path, window: Window) -> Result<Summary, String> {
         Msg::CycleTiming(t) => b.timing(&t),
         _ => {}
     })?;
-    Ok(b.finish(&info))
+    let mut summary = b.finish(&info);
+    if window.from_s.is_some() || window.to_s.is_some() {
+        summary.window_s = Some(WindowBounds {
+            from_s: window.from_s,
+            to_s: window.to_s,
+        });
+    }
+    Ok(summary)
 }
 
 fn level_name(level: u8) -> &'static str {
@@ -376,8 +393,21 @@ pub fn render(s: &Summary) -> String {
             s.cycles_missing - skipped
         ));
     }
+    if let Some(w) = &s.window_s {
+        let bound = |b: Option<f64>| b.map_or("-".to_string(), |v| format!("{v} s"));
+        line(format!(
+            "window    {} .. {} (every number below but the topic counts)",
+            bound(w.from_s),
+            bound(w.to_s)
+        ));
+    }
+    let scope = if s.window_s.is_some() {
+        " in the whole log"
+    } else {
+        ""
+    };
     for (t, n) in &s.messages_per_topic {
-        line(format!("topic     {t:<28} {n} messages"));
+        line(format!("topic     {t:<28} {n} messages{scope}"));
     }
     line(format!(
         "log drops {}   WKC complete {} incomplete {} zero {}   deadline misses {}",
