@@ -4,6 +4,7 @@ mod launch;
 mod master;
 mod sdnotify;
 mod sim;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 use rtmaster::{inspect, logger, plot};
@@ -29,6 +30,8 @@ enum Command {
     Launch(launch::Args),
     /// The closed loop in one process against the exact leg model (no bus).
     Sim(sim::Args),
+    /// `sim` over a grid of settings on every core: RMS and divergence maps (docs/robustness.md).
+    Sweep(sweep::Args),
     /// Summarise, tabulate, export or plot an MCAP log (file or session folder).
     Inspect(inspect::Args),
     /// Copy every readable message of a (crashed) log into a finished, indexed MCAP file.
@@ -79,6 +82,7 @@ fn main() -> ExitCode {
         Command::Run(a) => master::main(a),
         Command::Launch(a) => launch::main(a),
         Command::Sim(a) => sim::main(a),
+        Command::Sweep(a) => sweep::main(a),
         Command::Inspect(a) => inspect::main(a),
         Command::Recover(a) => inspect::recover::main(a),
         Command::Salvage(a) => logger::salvage::main(a),
