@@ -148,22 +148,39 @@ impl LegDynamics {
     /// M(q), kg·m², including the reflected rotor inertia N²J_m on the diagonal.
     pub fn mass_matrix(&self, q: &Vector3<f64>) -> Matrix3<f64> {
         let (s, c) = sin_cos3(&Self::absolute(q));
-        let m_phi = self.m_phi(&s, &c);
-        // Tᵀ M_φ T with T lower-triangular ones: entry (i, j) = Σ_{a≥i, b≥j} M_φ[a][b].
-        let mut m = Matrix3::zeros();
+        self.mass_matrix_sc(&s, &c)
+    }
+
+    /// M(q) and C(q,q̇)q̇ + g(q) together: one set of sines and cosines for both (the integrator
+    /// needs both at every sub-step, and the trigonometry was its largest cost).
+    pub fn mass_matrix_and_bias(
+        &self,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
+        let (s, c) = sin_cos3(&Self::absolute(q));
+        (self.mass_matrix_sc(&s, &c), self.bias_sc(&s, &c, qd))
+    }
+
+    fn mass_matrix_sc(&self, s: &[f64; N], c: &[f64; N]) -> Matrix3<f64> {
+        let m_phi = self.m_phi(s, c);
+        let m_phi: [[f64; N]; N] = std::array::from_fn(|a| std::array::from_fn(|b| m_phi[(a, b)]));
+        // Tᵀ M_φ T with T lower-triangular ones: entry (i, j) = Σ_{a≥i, b≥j} M_φ[a][b] (plain arrays
+        // with constant bounds, so the compiler unrolls it; same order of additions).
+        let mut m = [[0.0; N]; N];
         for i in 0..N {
             for j in 0..N {
                 let mut acc = 0.0;
-                for a in i..N {
-                    for b in j..N {
-                        acc += m_phi[(a, b)];
+                for row in &m_phi[i..] {
+                    for v in &row[j..] {
+                        acc += v;
                     }
                 }
-                m[(i, j)] = acc;
+                m[i][j] = acc;
             }
-            m[(i, i)] += self.rotor_kgm2[i];
+            m[i][i] += self.rotor_kgm2[i];
         }
-        m
+        Matrix3::from_fn(|i, j| m[i][j])
     }
 
     fn m_phi(&self, s: &[f64; N], c: &[f64; N]) -> Matrix3<f64> {
@@ -184,9 +201,12 @@ impl LegDynamics {
 
     /// C(q,q̇)q̇ + g(q), N·m: everything but inertia and friction.
     pub fn bias(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector3<f64> {
-        let phi = Self::absolute(q);
+        let (s, c) = sin_cos3(&Self::absolute(q));
+        self.bias_sc(&s, &c, qd)
+    }
+
+    fn bias_sc(&self, s: &[f64; N], c: &[f64; N], qd: &Vector3<f64>) -> Vector3<f64> {
         let phid = Self::absolute(qd);
-        let (s, c) = sin_cos3(&phi);
         let mut h = Vector3::zeros();
         for a in 0..N {
             let mut acc = 0.0;

@@ -33,7 +33,10 @@ impl JointFriction {
             direction
         };
         let x = velocity_rad_s / self.stribeck_velocity_rad_s;
-        let level = self.coulomb_nm + (self.static_nm - self.coulomb_nm) * (-x * x).exp();
+        // exp(−746) and below round to exactly 0 (the smallest subnormal is e^−744.4), so skipping
+        // the call there changes no bit; fast joints are past it, and exp was a tenth of the cost.
+        let stribeck = if x * x > 746.0 { 0.0 } else { (-x * x).exp() };
+        let level = self.coulomb_nm + (self.static_nm - self.coulomb_nm) * stribeck;
         -dir * level - self.viscous_nms_per_rad * velocity_rad_s
     }
 }

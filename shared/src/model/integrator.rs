@@ -6,9 +6,9 @@
 //! friction of each locked joint together with the others' accelerations; a joint is released when its
 //! holding torque exceeds the static level, and the system is solved again.
 
-use super::{JointFriction, LegDynamics};
+use super::{JointFriction, LegDynamics, lu3};
 use crate::config::{Config, JOINTS_PER_LEG};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
 const N: usize = JOINTS_PER_LEG;
 
@@ -123,8 +123,7 @@ impl LegIntegrator {
     fn substep(&self, state: &mut LegState, torque_nm: &[f64; N]) {
         let q = state.q();
         let qd = state.qd();
-        let m = self.model.dynamics.mass_matrix(&q);
-        let bias = self.model.dynamics.bias(&q, &qd);
+        let (m, bias) = self.model.dynamics.mass_matrix_and_bias(&q, &qd);
         let rhs0 = Vector3::from_fn(|i, _| torque_nm[i] - bias[i]);
         let mut stuck: [bool; N] = std::array::from_fn(|i| {
             let j = &state.joints[i];
@@ -134,19 +133,18 @@ impl LegIntegrator {
         let mut x = Vector3::zeros();
         // Each pass releases at least one joint or ends; N + 1 passes bound it.
         for _ in 0..=N {
-            let mut a: Matrix3<f64> = m;
-            let mut b = rhs0;
+            let mut a: [[f64; N]; N] = std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
+            let mut b: [f64; N] = std::array::from_fn(|i| rhs0[i]);
             for i in 0..N {
                 if stuck[i] {
-                    a.set_column(i, &Vector3::from_fn(|r, _| if r == i { -1.0 } else { 0.0 }));
+                    for (r, row) in a.iter_mut().enumerate() {
+                        row[i] = if r == i { -1.0 } else { 0.0 };
+                    }
                 } else {
                     b[i] += self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]));
                 }
             }
-            x = a
-                .lu()
-                .solve(&b)
-                .unwrap_or_else(|| Vector3::repeat(f64::NAN));
+            x = Vector3::from(lu3::solve(a, b).unwrap_or([f64::NAN; N]));
             // Release the locked joint whose holding torque exceeds its static level by the most.
             let mut worst: Option<(usize, f64)> = None;
             for i in 0..N {

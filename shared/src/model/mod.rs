@@ -7,6 +7,7 @@ mod dynamics;
 mod encoder;
 mod friction;
 mod integrator;
+mod lu3;
 
 pub use dynamics::{LegDynamics, LinkLump};
 pub use encoder::Encoder;
