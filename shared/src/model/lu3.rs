@@ -6,6 +6,8 @@
 //! updates y − p·x), so results are bit for bit the same; the test below checks that against nalgebra.
 
 /// Solve `a x = b` (`a[row][col]`). `None` where nalgebra's solve returns `None` (a zero pivot in U).
+// Index loops mirror nalgebra's, whose order of operations the bit identity depends on.
+#[allow(clippy::needless_range_loop)]
 pub fn solve(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> Option<[f64; 3]> {
     let mut swaps = [(0usize, 0usize); 3];
     let mut n_swaps = 0;
@@ -78,6 +80,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn bit_for_bit_nalgebra_on_mass_matrices_locked_columns_and_degenerate_ones() {
         let mut state = 0x2545_F491_4F6C_DD1Du64;
         let mut rnd = move || {
