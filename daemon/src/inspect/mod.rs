@@ -20,6 +20,7 @@ pub mod csv;
 pub mod load;
 pub mod plot;
 pub mod read;
+pub mod records;
 pub mod recover;
 pub mod sessions;
 pub mod summary;

@@ -1,12 +1,11 @@
-//! Reading MCAP files record by record, tolerating a missing footer (a crashed writer).
-//!
-//! The indexed readers need the summary at the end of the file; a killed logger never wrote it.
-//! The linear reader with `skip_end_magic` reads every complete record in file order and reports
-//! where the data stopped, so `inspect` and `recover` share this one path.
+//! Reading MCAP files record by record, tolerating a missing footer (a crashed writer) and
+//! damage (a torn page, a flipped bit): [`super::records`] skips what is bad, resynchronises on
+//! the next record that proves itself and reports each skipped stretch, so `inspect`, `recover`
+//! and the salvage at start share this one path and lose only the damaged part.
 
-use mcap::records::{MessageHeader, Record};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use std::io::Read;
+use super::records::{self, Limits, Loss, Record};
+use mcap::records::MessageHeader;
+use std::fs::File;
 use std::path::{Path, PathBuf};
 
 /// One record a reader cares about, owned.
@@ -48,102 +47,94 @@ pub struct FileReport {
     pub path: PathBuf,
     /// A footer was read: the writer finished the file.
     pub complete: bool,
-    /// Why reading stopped early (truncated chunk, bad CRC, …), if it did.
+    /// What was skipped, one line per stretch (bytes, cycles, reason), if anything was.
     pub error: Option<String>,
     pub messages: u64,
+    /// Every stretch skipped, in file order.
+    pub lost: Vec<Loss>,
 }
 
-/// Reads `path` in file order, calling `visit` for each record; never fails on a truncated tail.
-pub fn read_file(path: &Path, mut visit: impl FnMut(Item)) -> Result<FileReport, String> {
-    let mut file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true),
-    );
-    let mut report = FileReport {
+/// Reads `path` in file order, calling `visit` for each record; never fails on a truncated tail
+/// or a damaged stretch (see [`FileReport::lost`]).
+pub fn read_file(path: &Path, visit: impl FnMut(Item)) -> Result<FileReport, String> {
+    let file = File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    read_open(&file, path, Limits::default(), visit)
+}
+
+/// As [`read_file`], on a file the caller opened (the salvager opens without following links
+/// and holds a lock), with explicit ceilings.
+pub fn read_open(
+    file: &File,
+    path: &Path,
+    limits: Limits,
+    mut visit: impl FnMut(Item),
+) -> Result<FileReport, String> {
+    let scan = records::scan_file(file, limits, |r| visit(to_item(r)))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let error = (!scan.losses.is_empty()).then(|| {
+        scan.losses
+            .iter()
+            .map(Loss::describe)
+            .collect::<Vec<_>>()
+            .join("; ")
+    });
+    Ok(FileReport {
         path: path.to_path_buf(),
-        complete: false,
-        error: None,
-        messages: 0,
-    };
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                let buf = reader.insert(need);
-                let n = loop {
-                    match file.read(buf) {
-                        Ok(n) => break n,
-                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                        Err(e) => return Err(format!("{}: {e}", path.display())),
-                    }
-                };
-                reader.notify_read(n);
-            }
-            Ok(LinearReadEvent::Record { data, opcode }) => {
-                match mcap::parse_record(opcode, data) {
-                    Ok(record) => {
-                        if let Record::Message { .. } = record {
-                            report.messages += 1;
-                        }
-                        if let Record::Footer(_) = record {
-                            report.complete = true;
-                        }
-                        if let Some(item) = to_item(record) {
-                            visit(item);
-                        }
-                    }
-                    Err(e) => {
-                        report.error = Some(e.to_string());
-                        break;
-                    }
-                }
-            }
-            Err(e) => {
-                report.error = Some(e.to_string());
-                break;
-            }
-        }
-    }
-    if report.complete {
-        // Anything after the footer is not our concern; a clean file has nothing.
-        report.error = None;
-    }
-    Ok(report)
+        complete: scan.complete,
+        error,
+        messages: scan.messages,
+        lost: scan.losses,
+    })
 }
 
-fn to_item(record: Record<'_>) -> Option<Item> {
-    Some(match record {
-        Record::Schema { header, data } => Item::Schema {
-            id: header.id,
-            name: header.name,
-            encoding: header.encoding,
-            data: data.into_owned(),
+fn to_item(record: Record<'_>) -> Item {
+    match record {
+        Record::Schema {
+            id,
+            name,
+            encoding,
+            data,
+        } => Item::Schema {
+            id,
+            name: name.to_string(),
+            encoding: encoding.to_string(),
+            data: data.to_vec(),
         },
-        Record::Channel(c) => Item::Channel {
-            id: c.id,
-            schema_id: c.schema_id,
-            topic: c.topic,
-            message_encoding: c.message_encoding,
-            metadata: c.metadata,
+        Record::Channel {
+            id,
+            schema_id,
+            topic,
+            message_encoding,
+            metadata,
+        } => Item::Channel {
+            id,
+            schema_id,
+            topic: topic.to_string(),
+            message_encoding: message_encoding.to_string(),
+            metadata,
         },
         Record::Message { header, data } => Item::Message {
             header,
-            data: data.into_owned(),
+            data: data.to_vec(),
         },
-        Record::Metadata(m) => Item::Metadata {
-            name: m.name,
-            metadata: m.metadata,
+        Record::Metadata { name, metadata } => Item::Metadata {
+            name: name.to_string(),
+            metadata,
         },
-        Record::Attachment { header, data, .. } => Item::Attachment {
-            log_time: header.log_time,
-            create_time: header.create_time,
-            name: header.name,
-            media_type: header.media_type,
-            data: data.into_owned(),
+        Record::Attachment {
+            log_time,
+            create_time,
+            name,
+            media_type,
+            data,
+        } => Item::Attachment {
+            log_time,
+            create_time,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: data.to_vec(),
         },
-        _ => return None,
-    })
+    }
 }
 
 /// The files of a log: the file itself, or every `<name>_<N>.mcap` of a session folder by N.

@@ -2,12 +2,15 @@
 //! (possibly crashed) log, so indexed readers (Foxglove, rosbag2, Python `make_reader`) open it.
 
 use super::read::{self, Item};
+use super::records::{Limits, Loss};
+use crate::logger::files;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Writer};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
@@ -24,25 +27,126 @@ pub struct Recovered {
     pub metadata: u64,
     pub attachments: u64,
     pub incomplete_inputs: Vec<PathBuf>,
+    /// What the readers skipped, per input file.
+    pub lost: Vec<(PathBuf, Loss)>,
+    /// Messages read but not copied: their channel's definition was in a lost stretch.
+    pub orphaned_messages: u64,
 }
 
+impl Recovered {
+    /// Every readable message was copied and nothing was skipped.
+    pub fn lossless(&self) -> bool {
+        self.lost.is_empty() && self.orphaned_messages == 0
+    }
+}
+
+/// `<output>.recovering`: the copy is written there and renamed over `output` at the end, so an
+/// interrupted or failed recover leaves `output` as it was.
+fn temp_path(output: &Path) -> PathBuf {
+    let mut name = output.as_os_str().to_owned();
+    name.push(".recovering");
+    PathBuf::from(name)
+}
+
+/// `output` resolved without requiring it to exist: its folder canonical, its name kept.
+fn resolved(output: &Path) -> Option<PathBuf> {
+    let name = output.file_name()?;
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    Some(dir.canonicalize().ok()?.join(name))
+}
+
+/// Refuses an output that is, or would become, one of the inputs: the same path, a symlink to it,
+/// a hard link of it, or a file the session folder being read would take as one of its own.
+pub fn refuse_overlap(input: &Path, files: &[PathBuf], output: &Path) -> Result<(), String> {
+    let refuse = |why: String| {
+        Err(format!(
+            "{}: refused: {why}; recover writes a new file and never replaces its input",
+            output.display()
+        ))
+    };
+    if output.is_dir() {
+        return refuse("a folder".into());
+    }
+    let out_meta = std::fs::metadata(output).ok();
+    let out_resolved = resolved(output);
+    for f in files {
+        let same_inode = out_meta.as_ref().is_some_and(|o| {
+            std::fs::metadata(f).is_ok_and(|m| m.dev() == o.dev() && m.ino() == o.ino())
+        });
+        let same_path = out_resolved.is_some() && f.canonicalize().ok() == out_resolved;
+        if same_inode || same_path {
+            return refuse(format!("it is the input {}", f.display()));
+        }
+    }
+    if input.is_dir()
+        && let (Some(out), Ok(dir)) = (&out_resolved, input.canonicalize())
+        && out.parent() == Some(dir.as_path())
+        && read::log_files(&dir).is_ok_and(|_| {
+            out.file_stem()
+                .and_then(|s| s.to_str())
+                .and_then(|s| s.rsplit_once('_'))
+                .is_some_and(|(_, n)| n.parse::<u64>().is_ok())
+                && out.extension().is_some_and(|x| x == "mcap")
+        })
+    {
+        return refuse(format!(
+            "inside the session folder {} it would be read as one of its files",
+            input.display()
+        ));
+    }
+    Ok(())
+}
+
+/// `rtmaster recover`: reads `input` (a file or a session folder), writes `<output>.recovering`
+/// (0600) and renames it over `output` once finished and fsynced.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
     let files = read::log_files(input)?;
+    refuse_overlap(input, &files, output)?;
+    let mut sources = Vec::with_capacity(files.len());
+    for p in &files {
+        let f = File::open(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        sources.push((p.clone(), f));
+    }
+    let tmp = temp_path(output);
+    let file = files::create_replacing_stale(&tmp, files::FILE_MODE)?;
+    let result = recover_into(&sources, file, Limits::default(), output).and_then(|r| {
+        std::fs::rename(&tmp, output)
+            .map_err(|x| format!("{}: rename {}: {x}", output.display(), tmp.display()))?;
+        let _ = files::fsync_dir(output.parent().unwrap_or(Path::new(".")));
+        Ok(r)
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Copies every readable record of `sources` (opened by the caller, read in order) into `out`,
+/// then finishes, flushes and fsyncs it. `name` is what errors call the output.
+pub fn recover_into(
+    sources: &[(PathBuf, File)],
+    out_file: File,
+    limits: Limits,
+    name: &Path,
+) -> Result<Recovered, String> {
+    let output = name;
     let e =
         |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
-    let file = File::create(output).map_err(|x| e("create", &x))?;
     // Like every writer of ours: held while writing, so a salvage never takes the half-written
     // output for a crashed log.
-    let _ = crate::logger::salvage::lock_for_writing(&file);
+    let _ = crate::logger::salvage::lock_for_writing(&out_file);
     let mut writer: Writer<BufWriter<File>> = crate::logger::write_options(3)
-        .create(BufWriter::new(file))
+        .create(BufWriter::new(out_file))
         .map_err(|x| e("start MCAP", &x))?;
     let mut out = Recovered::default();
     let mut first_error: Option<String> = None;
-    for path in &files {
+    for (path, source) in sources {
         let mut schemas: HashMap<u16, u16> = HashMap::new();
         let mut channels: HashMap<u16, u16> = HashMap::new();
-        let report = read::read_file(path, |item| {
+        let report = read::read_open(source, path, limits, |item| {
             if first_error.is_some() {
                 return;
             }
@@ -78,6 +182,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
                     }
                     Item::Message { header, data } => {
                         let Some(&ch) = channels.get(&header.channel_id) else {
+                            out.orphaned_messages += 1;
                             return Ok(());
                         };
                         writer
@@ -128,6 +233,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
         if !report.complete {
             out.incomplete_inputs.push(path.clone());
         }
+        out.lost
+            .extend(report.lost.into_iter().map(|l| (path.clone(), l)));
     }
     writer
         .write_metadata(&Metadata {
@@ -135,9 +242,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
             metadata: BTreeMap::from([
                 (
                     "sources".to_string(),
-                    files
+                    sources
                         .iter()
-                        .map(|p| p.display().to_string())
+                        .map(|(p, _)| p.display().to_string())
                         .collect::<Vec<_>>()
                         .join(","),
                 ),
@@ -145,6 +252,18 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
                 (
                     "incomplete_sources".to_string(),
                     out.incomplete_inputs.len().to_string(),
+                ),
+                (
+                    "lost".to_string(),
+                    out.lost
+                        .iter()
+                        .map(|(p, l)| format!("{}: {}", p.display(), l.describe()))
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                ),
+                (
+                    "orphaned_messages".to_string(),
+                    out.orphaned_messages.to_string(),
                 ),
             ]),
         })
@@ -161,17 +280,28 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, String> {
 pub fn main(args: RecoverArgs) -> Result<(), String> {
     let r = recover(&args.input, &args.output)?;
     for p in &r.incomplete_inputs {
+        println!("{}: incomplete (no footer)", p.display());
+    }
+    for (p, l) in &r.lost {
+        println!("{}: {}", p.display(), l.describe());
+    }
+    if r.orphaned_messages > 0 {
         println!(
-            "{}: incomplete (no footer); copied every readable message",
-            p.display()
+            "{} messages not copied: their channel was defined in a skipped stretch",
+            r.orphaned_messages
         );
     }
     println!(
-        "{}: {} messages, {} metadata, {} attachments; finished and indexed",
+        "{}: {} messages, {} metadata, {} attachments; finished and indexed{}",
         args.output.display(),
         r.messages,
         r.metadata,
-        r.attachments
+        r.attachments,
+        if r.lossless() {
+            "; every message of the input was copied"
+        } else {
+            "; the input was damaged: see the lines above for what is missing"
+        }
     );
     Ok(())
 }

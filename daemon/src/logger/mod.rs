@@ -28,6 +28,7 @@
 //! a `rtmaster_end` metadata record.
 
 mod events;
+pub mod files;
 mod producer;
 pub mod salvage;
 pub mod selftest;
@@ -185,7 +186,7 @@ impl LoggerHandle {
     }
 }
 
-/// Creates `<dir>/<session>/`, the first file and the queues (sized from
+/// Creates `<dir>/<session>/` (0700) and the first file (0600) and the queues (sized from
 /// `cfg.log.queue_capacity_cycles`), then starts the logger thread.
 pub fn start(cfg: &Config, dir: &Path, info: RunInfo) -> io::Result<(LogProducer, LoggerHandle)> {
     start_with(cfg, dir, info, Hooks::default())
@@ -216,7 +217,8 @@ pub fn start_with(
     hooks: Hooks,
 ) -> io::Result<(LogProducer, LoggerHandle)> {
     let session_dir = dir.join(&info.session);
-    std::fs::create_dir_all(&session_dir)?;
+    // 0700 whatever the umask; removed again below if the first file cannot be written.
+    let created_dirs = files::create_dirs(&session_dir)?;
     let settings = Settings::from_config(cfg, session_dir.clone());
     let config_toml = cfg.to_toml_string();
     let queues = Arc::new(Queues::new(
@@ -258,14 +260,17 @@ pub fn start_with(
                 }
             };
             Logger::new(settings, info, config_toml, q, sh, first).run(hooks)
-        })?;
+        })
+        .inspect_err(|_| files::remove_created_dirs(&created_dirs))?;
     match created_rx.recv() {
         Ok(Ok(())) => {}
         Ok(Err(e)) => {
             let _ = thread.join();
+            files::remove_created_dirs(&created_dirs);
             return Err(io::Error::other(e));
         }
         Err(_) => {
+            files::remove_created_dirs(&created_dirs);
             return Err(io::Error::other(
                 "logger thread died while creating the file",
             ));

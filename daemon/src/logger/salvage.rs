@@ -8,17 +8,25 @@
 //! `<session>/<session>_<N>.mcap` and written by the `rtmaster` library (MCAP header), so a
 //! recording of another tool, or `recover`'s own output, is never touched. Its finished copy
 //! atomically takes its place (`rename`) and the original stays beside it as a hard link,
-//! `<name>.mcap.crashed`, which readers of a session folder skip. An interrupted salvage leaves
-//! the original in place and a stale `.recovering` file, both taken care of by the next start.
+//! `<name>.mcap.crashed`, which readers of a session folder skip. The copy is written to
+//! `<name>.mcap.recovering` with the original's mode and owner; an interrupted salvage leaves the
+//! original in place, and its `.recovering` file is removed by the supervising process (or the
+//! next start). Files are opened with `O_NOFOLLOW`: a symlink or a file with a second hard link
+//! named like ours is refused, never read through.
 //!
 //! The daemon runs this as a child process (`rtmaster salvage DIR`): its memory traffic
 //! (chunk buffers mapped and unmapped) then cannot send TLB-shootdown interrupts to the RT core.
+//! That process only supervises: the work runs in a second child (`--worker`) with an
+//! address-space limit, killed at a time limit, because the log it reads may be damaged or
+//! crafted (the reader bounds every allocation anyway: `crate::inspect::records`).
 
-use crate::inspect::recover::recover;
+use super::files;
+use crate::inspect::records::Limits;
+use crate::inspect::recover::recover_into;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::os::fd::AsRawFd;
-use std::os::unix::fs::MetadataExt;
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
 /// The 8 bytes that open and close every MCAP file.
@@ -121,21 +129,25 @@ fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
 }
 
 /// Every `<log_dir>/<session>/<session>_<N>.mcap`, sorted; stale `.recovering` files of an
-/// interrupted salvage (unlocked: nobody is writing them) are removed on the way.
+/// interrupted salvage (unlocked: nobody is writing them) are removed on the way. A session
+/// folder that is a symlink is not entered; a file that is one is listed, for
+/// [`salvage_file`] to refuse by name.
 pub fn candidates(log_dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let Ok(sessions) = std::fs::read_dir(log_dir) else {
         return out;
     };
-    for session in sessions.flatten().map(|e| e.path()).filter(|p| p.is_dir()) {
+    for session in sessions
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .map(|e| e.path())
+    {
         let Ok(files) = std::fs::read_dir(&session) else {
             continue;
         };
         for p in files.flatten().map(|e| e.path()) {
             if p.extension().is_some_and(|x| x == "recovering") {
-                if File::open(&p).is_ok_and(|f| lock_exclusive(&f)) {
-                    let _ = std::fs::remove_file(&p);
-                }
+                remove_if_stale(&p);
             } else if named_like_ours(&p) {
                 out.push(p);
             }
@@ -145,20 +157,66 @@ pub fn candidates(log_dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// Finishes one file if it is ours, footer-less and unowned; `Ok(None)` otherwise.
+/// Removes a `.recovering` file nobody holds (its salvager died or was stopped).
+fn remove_if_stale(p: &Path) {
+    if files::open_regular_nofollow(p).is_ok_and(|f| lock_exclusive(&f)) {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Every `.recovering` file under `<log_dir>/<session>/` nobody holds: what a salvage child
+/// stopped at its memory or time limit left.
+pub fn remove_stale_temporaries(log_dir: &Path) {
+    candidates(log_dir);
+}
+
+/// Creates the finished copy's file with the original's mode and owner: a root-only 0600 log
+/// stays root-only.
+fn create_like(tmp: &Path, original: &std::fs::Metadata) -> Result<File, String> {
+    let mode = original.mode() & 0o7777;
+    let out = files::create_replacing_stale(tmp, mode)?;
+    let give = || -> std::io::Result<()> {
+        // SAFETY: geteuid/getegid read process credentials; fchown on a descriptor we own.
+        let (uid, gid) = unsafe { (libc::geteuid(), libc::getegid()) };
+        if (original.uid(), original.gid()) != (uid, gid)
+            && unsafe { libc::fchown(out.as_raw_fd(), original.uid(), original.gid()) } != 0
+        {
+            return Err(std::io::Error::last_os_error());
+        }
+        // fchown may clear set-id bits; the mode is the original's again.
+        out.set_permissions(std::fs::Permissions::from_mode(mode))
+    };
+    give().map_err(|x| {
+        let _ = std::fs::remove_file(tmp);
+        format!(
+            "{}: cannot give the finished copy the original's owner {}:{} and mode {mode:o}: {x}",
+            tmp.display(),
+            original.uid(),
+            original.gid()
+        )
+    })?;
+    Ok(out)
+}
+
+/// Finishes one file if it is ours, footer-less and unowned; `Ok(None)` otherwise. A symlink, a
+/// FIFO or a file with other hard links is refused (`Err`), never followed.
 pub fn salvage_file(path: &Path) -> Result<Option<Salvaged>, String> {
+    salvage_file_with(path, Limits::default())
+}
+
+pub fn salvage_file_with(path: &Path, limits: Limits) -> Result<Option<Salvaged>, String> {
     let e = |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", path.display());
     if !named_like_ours(path) {
         return Ok(None);
     }
-    let mut file = File::open(path).map_err(|x| e("open", &x))?;
+    let mut file = files::open_regular_nofollow(path).map_err(|x| e("refused", &x))?;
     // Lock first, then look: a writer that finishes in between would otherwise hand us a
     // complete file; a salvager that swapped the file would hand us its old inode.
     if !lock_exclusive(&file) {
         return Ok(None);
     }
     let held = file.metadata().map_err(|x| e("stat", &x))?;
-    let now = std::fs::metadata(path).map_err(|x| e("stat", &x))?;
+    let now = std::fs::symlink_metadata(path).map_err(|x| e("stat", &x))?;
     if !same_file(&held, &now)
         || finished_or_empty(&mut file).map_err(|x| e("read", &x))?
         || !written_by_rtmaster(&mut file).map_err(|x| e("read", &x))?
@@ -166,11 +224,9 @@ pub fn salvage_file(path: &Path) -> Result<Option<Salvaged>, String> {
         return Ok(None);
     }
     let crashed = with_suffix(path, ".crashed");
-    match std::fs::metadata(&crashed) {
-        // A link to this very file left by an interrupted salvage.
-        Ok(m) if same_file(&m, &held) => {
-            std::fs::remove_file(&crashed).map_err(|x| e("remove old link", &x))?
-        }
+    // A link to this very file left by an interrupted salvage is the one other name allowed.
+    let crashed_is_ours = match std::fs::symlink_metadata(&crashed) {
+        Ok(m) if same_file(&m, &held) => true,
         Ok(_) => {
             return Err(format!(
                 "{}: not finished in place: {} exists and is another file",
@@ -178,32 +234,50 @@ pub fn salvage_file(path: &Path) -> Result<Option<Salvaged>, String> {
                 crashed.display()
             ));
         }
-        Err(_) => {}
-    }
-    // Nobody can swap `path` while we hold its lock: recovering it by name reads this file.
-    let tmp = with_suffix(path, ".recovering");
-    let recovered = match recover(path, &tmp) {
-        Ok(r) => r,
-        Err(err) => {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(err);
-        }
+        Err(_) => false,
     };
-    std::fs::hard_link(path, &crashed).map_err(|x| e("keep the original", &x))?;
-    std::fs::rename(&tmp, path).map_err(|x| e("put the finished copy in place", &x))?;
+    let names = 1 + u64::from(crashed_is_ours);
+    if held.nlink() != names {
+        return Err(format!(
+            "{}: refused: the file has {} hard links, so another name shares it",
+            path.display(),
+            held.nlink()
+        ));
+    }
+    if crashed_is_ours {
+        std::fs::remove_file(&crashed).map_err(|x| e("remove old link", &x))?;
+    }
+    // Nobody can swap `path` while we hold its lock: the copy reads this very file.
+    let tmp = with_suffix(path, ".recovering");
+    let out = create_like(&tmp, &held)?;
+    let finish = || -> Result<u64, String> {
+        let source = file.try_clone().map_err(|x| e("dup", &x))?;
+        let recovered = recover_into(&[(path.to_path_buf(), source)], out, limits, &tmp)?;
+        std::fs::hard_link(path, &crashed).map_err(|x| e("keep the original", &x))?;
+        std::fs::rename(&tmp, path).map_err(|x| e("put the finished copy in place", &x))?;
+        let _ = files::fsync_dir(path.parent().unwrap_or(Path::new(".")));
+        Ok(recovered.messages)
+    };
+    let messages = finish().inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
     drop(file);
     Ok(Some(Salvaged {
         path: path.to_path_buf(),
         crashed,
-        messages: recovered.messages,
+        messages,
     }))
 }
 
 /// Finishes every crashed file among `files`; one result per file acted on.
 pub fn salvage_files(files: &[PathBuf]) -> Vec<Result<Salvaged, String>> {
+    salvage_files_with(files, Limits::default())
+}
+
+pub fn salvage_files_with(files: &[PathBuf], limits: Limits) -> Vec<Result<Salvaged, String>> {
     files
         .iter()
-        .filter_map(|p| salvage_file(p).transpose())
+        .filter_map(|p| salvage_file_with(p, limits).transpose())
         .collect()
 }
 
@@ -221,24 +295,110 @@ pub fn describe(result: &Result<Salvaged, String>) -> String {
 }
 
 /// `rtmaster salvage LOG_DIR`: what the daemon starts at its start, also usable by hand.
+///
+/// The work runs in a child (`--worker`) whose address space is capped (`RLIMIT_AS`) and which
+/// is killed at the time limit; this process then removes any `.recovering` file the child left,
+/// so a crafted or huge log costs at most the limits, never the machine or a stray file.
 #[derive(Debug, clap::Args)]
 pub struct SalvageArgs {
     /// The log folder (`log.dir`): every `<session>/<session>_N.mcap` under it is considered.
     pub log_dir: PathBuf,
+    /// Address-space limit of the worker, MiB (0: none).
+    #[arg(long, default_value_t = 1024)]
+    pub memory_limit_mb: u64,
+    /// The worker is killed after this many seconds (0: no limit).
+    #[arg(long, default_value_t = 600)]
+    pub time_limit_s: u64,
+    /// Largest record or inflated chunk read, MiB (anything larger counts as damage).
+    #[arg(long, default_value_t = crate::inspect::records::DEFAULT_MAX_RECORD_BYTES >> 20)]
+    pub max_record_mb: u64,
+    /// Do the work in this process (what the supervising process runs).
+    #[arg(long, hide = true)]
+    pub worker: bool,
+}
+
+fn worker(args: &SalvageArgs) -> Result<(), String> {
+    if args.memory_limit_mb > 0 {
+        let bytes = args.memory_limit_mb.saturating_mul(1 << 20);
+        let lim = libc::rlimit {
+            rlim_cur: bytes,
+            rlim_max: bytes,
+        };
+        // SAFETY: setrlimit reads one struct we own.
+        if unsafe { libc::setrlimit(libc::RLIMIT_AS, &lim) } != 0 {
+            return Err(format!(
+                "cannot set the memory limit: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    let limits = Limits {
+        max_record_bytes: args.max_record_mb.saturating_mul(1 << 20),
+    };
+    let results = salvage_files_with(&candidates(&args.log_dir), limits);
+    for r in &results {
+        eprintln!("{}", describe(r));
+    }
+    if results.iter().any(Result::is_err) {
+        // Each failure is on stderr already; the supervisor reports the status.
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+fn supervise(args: &SalvageArgs) -> Result<(), String> {
+    let exe = std::env::current_exe().map_err(|e| format!("no path to this program: {e}"))?;
+    let mut child = std::process::Command::new(exe)
+        .arg("salvage")
+        .arg(&args.log_dir)
+        .arg("--worker")
+        .arg(format!("--memory-limit-mb={}", args.memory_limit_mb))
+        .arg(format!("--max-record-mb={}", args.max_record_mb))
+        .stdin(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start the salvage worker: {e}"))?;
+    let deadline = (args.time_limit_s > 0)
+        .then(|| std::time::Instant::now() + std::time::Duration::from_secs(args.time_limit_s));
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break Ok(status),
+            Ok(None) if deadline.is_some_and(|d| std::time::Instant::now() >= d) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                break Err(format!(
+                    "the salvage worker was stopped at its time limit of {} s",
+                    args.time_limit_s
+                ));
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
+            Err(e) => break Err(format!("waiting for the salvage worker: {e}")),
+        }
+    };
+    remove_stale_temporaries(&args.log_dir);
+    let status = status?;
+    if status.success() {
+        return Ok(());
+    }
+    use std::os::unix::process::ExitStatusExt;
+    Err(match status.signal() {
+        Some(sig) => format!(
+            "the salvage worker died of signal {sig} (memory limit {} MiB?); the crashed logs \
+             are left as they were",
+            args.memory_limit_mb
+        ),
+        None => "some crashed logs could not be finished".into(),
+    })
 }
 
 pub fn main(args: SalvageArgs) -> Result<(), String> {
     for w in rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::housekeeping(0)).warnings {
         eprintln!("rtmaster salvage: warning: {w}");
     }
-    let results = salvage_files(&candidates(&args.log_dir));
-    for r in &results {
-        eprintln!("{}", describe(r));
+    if args.worker {
+        worker(&args)
+    } else {
+        supervise(&args)
     }
-    if results.iter().any(Result::is_err) {
-        return Err("some crashed logs could not be finished".into());
-    }
-    Ok(())
 }
 
 #[cfg(test)]

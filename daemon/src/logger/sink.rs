@@ -83,8 +83,16 @@ pub struct McapFile {
     pub messages: u64,
 }
 
-fn err(path: &Path, what: &str, e: impl std::fmt::Display) -> String {
-    format!("{}: {what}: {e}", path.display())
+/// The error and its causes: mcap's I/O error alone says "I/O error from writing", hiding the
+/// ENOSPC or EIO beneath it.
+fn err(path: &Path, what: &str, e: impl std::error::Error) -> String {
+    let mut text = format!("{}: {what}: {e}", path.display());
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
+    text
 }
 
 /// `<dir>/<session>/<session>_<index>.mcap`.
@@ -118,13 +126,40 @@ impl McapFile {
     /// cleared).
     pub fn create(
         path: PathBuf,
+        buffer: Vec<u8>,
+        zstd_level: i32,
+        info: &RunInfo,
+        config_toml: &str,
+        file_index: usize,
+    ) -> Result<McapFile, String> {
+        let file = super::files::create_new(&path, super::files::FILE_MODE)
+            .map_err(|e| err(&path, "create", e))?;
+        // A file that could not be set up (a full disk) is removed: a refused start leaves no
+        // 0-byte log behind.
+        Self::set_up(
+            file,
+            &path,
+            buffer,
+            zstd_level,
+            info,
+            config_toml,
+            file_index,
+        )
+        .inspect_err(|_| {
+            let _ = std::fs::remove_file(&path);
+        })
+    }
+
+    fn set_up(
+        file: File,
+        path: &Path,
         mut buffer: Vec<u8>,
         zstd_level: i32,
         info: &RunInfo,
         config_toml: &str,
         file_index: usize,
     ) -> Result<McapFile, String> {
-        let file = File::create(&path).map_err(|e| err(&path, "create", e))?;
+        let path = path.to_path_buf();
         // Held while the file is open, released by the kernel if we die: how the next start
         // tells a crashed file from a live one (`salvage`). Taken before the first byte.
         if let Err(e) = super::salvage::lock_for_writing(&file) {
