@@ -76,26 +76,26 @@ fn config_main(args: ConfigArgs) -> Result<(), String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result: Result<(), master::Exit> = match cli.command {
         // Prints and exits as the standalone binary does (its own error prefix).
         Command::JointEmulator(a) => return joint_emulator::main(a),
         Command::Run(a) => master::main(a),
         Command::Launch(a) => launch::main(a),
-        Command::Sim(a) => sim::main(a),
-        Command::Sweep(a) => sweep::main(a),
-        Command::Inspect(a) => inspect::main(a),
-        Command::Recover(a) => inspect::recover::main(a),
-        Command::Salvage(a) => logger::salvage::main(a),
-        Command::LogSelftest(a) => logger::selftest::main(a),
-        Command::Config(a) => config_main(a),
-        Command::Status(a) => master::status_main(a),
-        Command::Stop(a) => master::stop_main(a),
+        Command::Sim(a) => sim::main(a).map_err(master::Exit::from),
+        Command::Sweep(a) => sweep::main(a).map_err(master::Exit::from),
+        Command::Inspect(a) => inspect::main(a).map_err(master::Exit::from),
+        Command::Recover(a) => inspect::recover::main(a).map_err(master::Exit::from),
+        Command::Salvage(a) => logger::salvage::main(a).map_err(master::Exit::from),
+        Command::LogSelftest(a) => logger::selftest::main(a).map_err(master::Exit::from),
+        Command::Config(a) => config_main(a).map_err(master::Exit::from),
+        Command::Status(a) => master::status_main(a).map_err(master::Exit::from),
+        Command::Stop(a) => master::stop_main(a).map_err(master::Exit::from),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
-            eprintln!("rtmaster: error: {msg}");
-            ExitCode::FAILURE
+        Err(e) => {
+            eprintln!("rtmaster: error: {}", e.reason);
+            ExitCode::from(e.code)
         }
     }
 }

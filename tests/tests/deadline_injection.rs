@@ -438,14 +438,8 @@ fn stall_longer_than_the_drive_watchdog_trips_every_joint_and_they_come_back() {
 fn slow_replies_make_exactly_their_cycles_incomplete() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let dir = temp_dir("slow_cfg");
-    // Four late replies in a row must not count as a lost joint here.
-    let cfg = config_with(
-        &dir,
-        &[(
-            "lost_after_missed_cycles = 3 ",
-            "lost_after_missed_cycles = 10 ",
-        )],
-    );
+    // Four late replies in a row are well inside the default 50-ms silence budget.
+    let cfg = config_with(&dir, &[]);
     const FIRST: u64 = 600;
     const COUNT: u64 = 4;
     let joint = 1; // r_knee_pitch

@@ -20,11 +20,8 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "out_of_range",
-        edit: (
-            "lost_after_missed_cycles = 3",
-            "lost_after_missed_cycles = 0",
-        ),
-        expect: &["bus.lost_after_missed_cycles", "0"],
+        edit: ("lost_after_silence_ms = 50", "lost_after_silence_ms = 0"),
+        expect: &["bus.lost_after_silence_ms", "0"],
     },
     Case {
         name: "wrong_type",

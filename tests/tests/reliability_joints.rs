@@ -8,7 +8,8 @@ use std::process::Command;
 use std::time::Duration;
 
 const OPERATION_ENABLED: &str = "4";
-const LOST_AFTER: u64 = 3; // bus.lost_after_missed_cycles in the default configuration
+/// bus.lost_after_silence_ms (50) of the default configuration, in 1-ms periods.
+const LOST_AFTER: u64 = 50;
 
 fn daemon(prefix: &str, seconds: &str, config: Option<&std::path::Path>) -> Watched {
     let mut cmd = Command::new(rtmaster_bin());
@@ -262,7 +263,8 @@ fn frozen_joint_beyond_the_limit_is_lost_then_recovered() {
     assert!(out.contains("events:"), "{out}");
 }
 
-/// The same freeze with `bus.lost_after_missed_cycles = 1000`: counted as INCOMPLETE, never lost.
+/// The same freeze with `bus.lost_after_silence_ms = 1000` (and a drive watchdog as patient):
+/// counted as INCOMPLETE, never lost.
 #[test]
 fn frozen_joint_within_the_limit_is_counted_not_lost() {
     let _serial = serial();
@@ -271,10 +273,10 @@ fn frozen_joint_within_the_limit_is_counted_not_lost() {
     let cfg = config_with(
         &dir,
         "patient.toml",
-        &[(
-            "lost_after_missed_cycles = 3",
-            "lost_after_missed_cycles = 1000",
-        )],
+        &[
+            ("lost_after_silence_ms = 50", "lost_after_silence_ms = 1000"),
+            ("watchdog_ms = 100", "watchdog_ms = 1000"),
+        ],
     );
     let (mut d, before, after, s, gap) = freeze_and_measure(&prefix, Some(&cfg));
     let incomplete = after[1] - before[1];
@@ -511,11 +513,13 @@ fn sigkilled_joint_measured_from_the_log() {
         s["missed_deadlines_total"],
         s["log_drops_total"]
     );
-    assert_eq!(
-        misses_between, LOST_AFTER,
-        "lost after exactly {LOST_AFTER} logged misses"
+    // Silence is time: LOST_AFTER periods, of which the master may have skipped some itself.
+    let skipped = s["missed_deadlines_total"].as_u64().unwrap_or(0);
+    assert!(
+        misses_between <= LOST_AFTER && misses_between + skipped >= LOST_AFTER,
+        "lost after {misses_between} logged misses ({skipped} deadlines skipped), budget {LOST_AFTER}"
     );
-    assert_eq!(num(at_lost, c_miss), LOST_AFTER);
+    assert!(num(at_lost, c_miss) <= LOST_AFTER);
     assert_eq!(
         qs_at, lost_at,
         "quick stop commanded in the cycle the loss was detected"

@@ -74,7 +74,7 @@ fn emulator_program(given: Option<PathBuf>) -> Result<EmulatorProgram, String> {
     })
 }
 
-pub fn main(args: Args) -> Result<(), String> {
+pub fn main(args: Args) -> Result<(), master::Exit> {
     let (cfg, kind, clock) = args.run.configure()?;
     let inject = args.run.inject.resolve(&cfg)?;
     let emulator = emulator_program(args.emulator)?;
@@ -106,7 +106,7 @@ pub fn main(args: Args) -> Result<(), String> {
                 board.stop.store(true, Relaxed);
                 let _ = running.wait();
                 children.stop_all();
-                return Err(e);
+                return Err(e.into());
             }
         }
     }
@@ -141,7 +141,9 @@ pub fn main(args: Args) -> Result<(), String> {
     let summary = running.wait();
     children.stop_all();
     println!("{}", summary.render_timing());
-    if summary.count(EventKind::ControllerFault) > 0 {
+    if !summary.reached_control() {
+        println!("Tracking: no table, control never started (see the reason below).");
+    } else if summary.count(EventKind::ControllerFault) > 0 {
         // As `sim` does for divergence: numbers from a run that ended in a fault are not results.
         println!("Tracking: no table, the run ended in a controller fault (see the events below).");
     } else {
@@ -165,13 +167,5 @@ pub fn main(args: Args) -> Result<(), String> {
         println!("rt {j}: {}", line.map_or("not reported", String::as_str));
     }
     print!("{}", summary.render_log());
-    match (summary.completed, summary.error) {
-        (true, _) => Ok(()),
-        (false, Some(e)) => Err(e),
-        // No error: stopped on request (SIGTERM/SIGINT, `rtmaster stop`), an orderly stop.
-        (false, None) => {
-            eprintln!("rtmaster launch: stopped on request before the trajectory completed");
-            Ok(())
-        }
-    }
+    summary.exit()
 }

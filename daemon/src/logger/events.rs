@@ -37,14 +37,29 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
             al_state_name(ev.value2 as u8),
             al_state_name(ev.value as u8)
         ),
-        EventKind::JointLost => format!("{joint}: lost after {} missed replies", ev.value),
+        EventKind::JointLost => format!("{joint}: lost after {} ms of silence", ev.value),
         EventKind::JointRecovered => {
             format!(
                 "{joint}: answered again, back in OP after {} cycles lost",
                 ev.value
             )
         }
+        EventKind::QuickStop if ev.value == 1.0 => {
+            format!("quick stop of the other joints ({joint}'s drive faulted)")
+        }
         EventKind::QuickStop => format!("quick stop of the other joints ({joint} lost)"),
+        EventKind::BusStall if ev.value2 == 1.0 => format!(
+            "bus or host stall: every joint silent for {} cycles, all lost",
+            ev.value
+        ),
+        EventKind::BusStall => format!(
+            "bus or host stall: every joint silent for {} cycles, ridden through with torques held",
+            ev.value
+        ),
+        EventKind::DriveFault => format!(
+            "{joint}: drive fault, AL status code 0x{:04X}, CiA 402 error code 0x{:04X}",
+            ev.value as u16, ev.value2 as u16
+        ),
         EventKind::DeadlineMissed => format!(
             "deadline missed: {} cycle(s) skipped, woke {:.1} us late",
             ev.value,
@@ -71,6 +86,8 @@ pub fn kind_name(kind: EventKind) -> &'static str {
         EventKind::JointLost => "JointLost",
         EventKind::JointRecovered => "JointRecovered",
         EventKind::QuickStop => "QuickStop",
+        EventKind::BusStall => "BusStall",
+        EventKind::DriveFault => "DriveFault",
         EventKind::DeadlineMissed => "DeadlineMissed",
         EventKind::Suppressed => "Suppressed",
         EventKind::ControllerFault => "ControllerFault",

@@ -20,7 +20,7 @@ use rtmaster_shared::bus::{
 use rtmaster_shared::config::{
     Config, ControllerKind, JOINTS_PER_LEG, LostJointReaction, MAX_JOINTS,
 };
-use rtmaster_shared::control::{ControllerBank, ControllerFault};
+use rtmaster_shared::control::{ControllerBank, ControllerFault, Sample};
 use rtmaster_shared::record::{
     CycleRecord, EventKind, EventLevel, EventRecord, NO_JOINT, WkcVerdict,
 };
@@ -59,8 +59,27 @@ pub struct Injections {
     pub nan: Option<(u64, usize)>,
 }
 
+/// Why the loop ended (`run`'s and `launch`'s exit status is derived from it, see `master::Exit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EndReason {
+    /// The trajectory ran to its end.
+    Completed,
+    /// SIGTERM/SIGINT or `rtmaster stop` before the end.
+    #[default]
+    StopRequested,
+    /// Start-up did not bring every joint to OP in time, or an identity was refused.
+    StartupFailed,
+    /// The controller produced an output that must not reach a drive.
+    ControllerFault,
+    /// The bus could not be created.
+    BusSetup,
+}
+
 #[derive(Debug, Default)]
 pub struct RtOutcome {
+    pub end: EndReason,
+    /// Times control was interrupted: quick stops, and stalls in which every joint was lost.
+    pub interruptions: u64,
     pub completed: bool,
     pub error: Option<String>,
     pub cycles: u64,
@@ -127,6 +146,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         Ok(ports) => ports,
         Err(e) => {
             out.error = Some(e);
+            out.end = EndReason::BusSetup;
             return out;
         }
     };
@@ -135,7 +155,10 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let legs = cfg.legs.len();
     let period = cfg.cycle.period_ns;
     let total = cfg.cycle_count();
-    let lost_after = cfg.bus.lost_after_missed_cycles;
+    // The silence budget in periods (at least one): a joint silent this long is lost.
+    let lost_after_periods = (u64::from(cfg.bus.lost_after_silence_ms) * 1_000_000)
+        .div_ceil(period)
+        .max(1);
     let res = cfg.drive.torque_resolution_nm;
     let lockstep = p.clock == ClockMode::Lockstep;
     let reply_timeout_ns = cfg.bus.lockstep_reply_timeout_ms as u64 * 1_000_000;
@@ -146,10 +169,12 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut wants = [Want::Init; MAX_JOINTS];
     let mut torque_on = [false; MAX_JOINTS];
     let mut in_control = [false; MAX_JOINTS];
-    let mut counts = [0i32; MAX_JOINTS];
+    let mut samples = [None::<Sample>; MAX_JOINTS];
     let mut identified_once = [false; MAX_JOINTS];
-    // Whether each joint's count was refreshed by a reply this cycle (a stale one holds its torque).
-    let mut fresh = [false; MAX_JOINTS];
+    let mut faulted = [false; MAX_JOINTS];
+    let mut becoming_lost = [false; MAX_JOINTS];
+    // Cycles in a row in which no joint answered although the master had sent a frame.
+    let mut all_silent_cycles = 0u64;
     let mut torque = [0.0f64; MAX_JOINTS];
     let mut frames = [LegFrame::default(); rtmaster_shared::config::MAX_LEGS];
     let mut record = CycleRecord {
@@ -161,6 +186,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let mut k0: Option<u64> = None;
     let mut stop_at: Option<u64> = None;
     let mut quick_stop = false;
+    let mut quick_stops = 0u64;
     let mut missed_total = 0u64;
     let mut last_send_ns = 0u64;
     let mut last_sent_cycle: Option<u64> = None;
@@ -194,9 +220,27 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         if let Some((at, ns)) = stall
             && k0.is_some_and(|s| k - s >= at)
         {
-            // Injected stall: as if the wake-up had come `ns` late (one clock_nanosleep).
             stall = None;
-            wait::sleep_until(wait::monotonic_ns() + ns);
+            if lockstep {
+                // Virtual time: the deadlines the stall would pass are skipped outright (the
+                // joints' physics runs through them with the torque held), as `sim --inject-gap`.
+                let skipped = ns / period;
+                k += skipped;
+                missed_total += skipped;
+                board.missed_deadlines.store(missed_total, Relaxed);
+                let _ = sink.push_event(&event(
+                    k,
+                    scheduled(k),
+                    EventLevel::Warn,
+                    EventKind::DeadlineMissed,
+                    NO_JOINT,
+                    skipped as f64,
+                    (skipped * period) as f64,
+                ));
+            } else {
+                // As if the wake-up had come `ns` late (one clock_nanosleep).
+                wait::sleep_until(wait::monotonic_ns() + ns);
+            }
         }
         let (wake, late_ns) = if lockstep {
             (wait::monotonic_ns(), 0i64)
@@ -283,8 +327,14 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         }
         let mut answered = 0u16;
         let mut rtt_ns = 0u64;
+        let mut lost_now = 0usize;
+        let mut active = 0usize;
         for j in 0..n {
-            let seen = tracks[j].observe(newest[j].as_ref(), k, last_sent_cycle, lost_after);
+            let was_active = ever[j] && !tracks[j].lost;
+            active += was_active as usize;
+            let seen =
+                tracks[j].observe(newest[j].as_ref(), k, last_sent_cycle, lost_after_periods);
+            becoming_lost[j] = false;
             let jb = &board.joints[j];
             match seen {
                 Seen::Answered | Seen::Returned(_) => {
@@ -311,33 +361,110 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                 Seen::BecameLost if ever[j] => {
                     jb.lost_events.fetch_add(1, Relaxed);
                     jb.identity.store(identity::UNKNOWN, Relaxed);
-                    let _ = sink.push_event(&event(
-                        k,
-                        scheduled(k),
-                        EventLevel::Error,
-                        EventKind::JointLost,
-                        j as u8,
-                        lost_after as f64,
-                        0.0,
-                    ));
-                    if k0.is_some()
-                        && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
-                        && !quick_stop
-                    {
-                        quick_stop = true;
-                        let _ = sink.push_event(&event(
-                            k,
-                            scheduled(k),
-                            EventLevel::Warn,
-                            EventKind::QuickStop,
-                            j as u8,
-                            0.0,
-                            0.0,
-                        ));
-                    }
+                    becoming_lost[j] = true;
+                    lost_now += 1;
                 }
                 _ => {}
             }
+        }
+        // Every joint silent at once while the master ran: the bus or the host stalled, not six
+        // joints failing. Ridden through (torques held) up to the loss budget; reported once.
+        if answered == 0 && active > 0 && last_sent_cycle.is_some() {
+            all_silent_cycles += 1;
+        } else if all_silent_cycles > 0 {
+            if all_silent_cycles >= 2 && lost_now == 0 && answered > 0 {
+                let _ = sink.push_event(&event(
+                    k,
+                    scheduled(k),
+                    EventLevel::Warn,
+                    EventKind::BusStall,
+                    NO_JOINT,
+                    all_silent_cycles as f64,
+                    0.0,
+                ));
+            }
+            all_silent_cycles = 0;
+        }
+        let whole_bus_lost = lost_now >= 2 && lost_now == active;
+        if whole_bus_lost {
+            quick_stops += k0.is_some() as u64;
+            let _ = sink.push_event(&event(
+                k,
+                scheduled(k),
+                EventLevel::Error,
+                EventKind::BusStall,
+                NO_JOINT,
+                all_silent_cycles as f64,
+                1.0,
+            ));
+        }
+        for j in 0..n {
+            if !becoming_lost[j] {
+                continue;
+            }
+            if !whole_bus_lost {
+                let _ = sink.push_event(&event(
+                    k,
+                    scheduled(k),
+                    EventLevel::Error,
+                    EventKind::JointLost,
+                    j as u8,
+                    tracks[j].silence_periods(k) as f64 * period as f64 * 1e-6,
+                    0.0,
+                ));
+            }
+            if k0.is_some()
+                && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
+                && !quick_stop
+                && !whole_bus_lost
+            {
+                quick_stop = true;
+                quick_stops += 1;
+                let _ = sink.push_event(&event(
+                    k,
+                    scheduled(k),
+                    EventLevel::Warn,
+                    EventKind::QuickStop,
+                    j as u8,
+                    0.0,
+                    0.0,
+                ));
+            }
+        }
+        // A fault a drive raised (its watchdog while the master stalled, an AL error) is logged
+        // before anything acknowledges it, and in control it stops the others as a loss does.
+        for j in 0..n {
+            let now_faulted = !tracks[j].lost && tracks[j].faulted();
+            if now_faulted && !faulted[j] {
+                let tx = tracks[j].last.unwrap_or_default();
+                let _ = sink.push_event(&event(
+                    k,
+                    scheduled(k),
+                    EventLevel::Error,
+                    EventKind::DriveFault,
+                    j as u8,
+                    f64::from(tx.al_status_code),
+                    f64::from(tx.error_code),
+                ));
+                if k0.is_some()
+                    && stop_at.is_none()
+                    && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
+                    && !quick_stop
+                {
+                    quick_stop = true;
+                    quick_stops += 1;
+                    let _ = sink.push_event(&event(
+                        k,
+                        scheduled(k),
+                        EventLevel::Warn,
+                        EventKind::QuickStop,
+                        j as u8,
+                        1.0,
+                        0.0,
+                    ));
+                }
+            }
+            faulted[j] = now_faulted;
         }
         if k > 0 && !lockstep && answered > 0 {
             board.round_trip.record(rtt_ns);
@@ -407,6 +534,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             let mismatch =
                 (0..n).any(|j| board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
             if mismatch || wake - started_ns > STARTUP_TIMEOUT_NS {
+                out.end = EndReason::StartupFailed;
                 if !mismatch {
                     out.error = Some(format!(
                         "start-up timed out: {}",
@@ -421,22 +549,24 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
 
         // ---- controller on the inputs latched at t_k
         if let Some(kc) = control_k {
+            let start = k0.unwrap_or(k);
             for j in 0..n {
-                counts[j] = tracks[j].last.map_or(counts[j], |t| t.position_actual_inc);
-                fresh[j] = tracks[j].consecutive_misses == 0;
+                // The reply to frame c latched its inputs at t_{c+1}.
+                samples[j] = tracks[j].last.map(|tx| Sample {
+                    counts: tx.position_actual_inc,
+                    latch_k: (tx.cycle + 1).saturating_sub(start),
+                });
                 torque_on[j] = wants[j] == Want::Go && tracks[j].ready();
-                if torque_on[j] && !in_control[j] && kc > 0 {
-                    bank.reset_joint(j, counts[j]);
+                if torque_on[j]
+                    && !in_control[j]
+                    && kc > 0
+                    && let Some(sample) = samples[j]
+                {
+                    bank.reenter(j, sample);
                 }
             }
             let mut fault = bank
-                .step_fresh(
-                    kc,
-                    &counts[..n],
-                    Some(&fresh[..n]),
-                    &mut torque[..n],
-                    &mut record.joints[..n],
-                )
+                .step_latched(kc, &samples[..n], &mut torque[..n], &mut record.joints[..n])
                 .err();
             if let Some((at, j)) = nan
                 && kc >= at
@@ -469,6 +599,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                     0.0,
                 ));
                 out.error = Some(format!("controller fault: {f}"));
+                out.end = EndReason::ControllerFault;
                 stop_at = Some(k + SHUTDOWN_CYCLES);
                 board.phase.store(phase::STOPPING, Relaxed);
                 wants[..n].fill(Want::Shutdown);
@@ -497,6 +628,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             }
             if kc + 1 >= total && stop_at.is_none() {
                 out.completed = true;
+                out.end = EndReason::Completed;
                 out.control_cycles = kc + 1;
                 out.control_wall_ns = wake - control_started_ns;
                 stop_at = Some(k + SHUTDOWN_CYCLES);
@@ -628,6 +760,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     if armed_at.is_some() {
         out.faults_steady = faults_end - faults_armed;
     }
+    out.interruptions = quick_stops;
     out.cycles = k + 1;
     out.wall_ns = wait::monotonic_ns() - started_ns;
     out

@@ -26,7 +26,7 @@ pub enum Want {
 pub enum Seen {
     Answered,
     Missed,
-    /// The miss that crossed `lost_after_missed_cycles`.
+    /// The silence that reached the loss budget (`bus.lost_after_silence_ms`).
     BecameLost,
     /// First answer after having been lost (value: cycles lost).
     Returned(u64),
@@ -34,27 +34,33 @@ pub enum Seen {
 
 #[derive(Debug, Clone, Copy, Default)]
 pub struct JointTrack {
-    /// Newest reply of our session (any cycle).
+    /// Newest reply of our session (the highest frame cycle answered).
     pub last: Option<TxPdo>,
     pub last_reply: Option<JointReply>,
+    /// Cycles in a row without the reply to the previous frame (the working counter's view).
     pub consecutive_misses: u32,
     pub misses_total: u64,
     pub lost: bool,
     lost_at_cycle: u64,
+    /// The oldest frame sent and not answered since the joint was last heard (None: not silent).
+    silent_from: Option<u64>,
     last_cw: u16,
 }
 
 impl JointTrack {
     /// `reply`: the newest reply of our session, if any arrived since last cycle. It counts for the
     /// working counter only if it answers the previous frame, `expected` (k − 1, or older when the
-    /// master itself overran and skipped deadlines: its own lateness is no joint's miss).
+    /// master itself overran and skipped deadlines: its own lateness is no joint's miss). Any reply
+    /// newer than the last one ends the joint's silence up to the frame it answers; the joint is
+    /// lost once the oldest frame it left unanswered is `lost_after_periods` periods old.
     pub fn observe(
         &mut self,
         reply: Option<&JointReply>,
         k: u64,
         expected: Option<u64>,
-        lost_after: u32,
+        lost_after_periods: u64,
     ) -> Seen {
+        let reply = reply.filter(|r| self.last.is_none_or(|t| r.tx.cycle >= t.cycle));
         if let Some(r) = reply {
             self.last = Some(r.tx);
             self.last_reply = Some(*r);
@@ -62,20 +68,44 @@ impl JointTrack {
         let answered = reply.is_some_and(|r| Some(r.tx.cycle) == expected);
         if answered {
             self.consecutive_misses = 0;
+            self.silent_from = None;
             if self.lost {
                 self.lost = false;
                 return Seen::Returned(k - self.lost_at_cycle);
             }
             return Seen::Answered;
         }
+        if let (Some(r), Some(from)) = (reply, self.silent_from)
+            && r.tx.cycle >= from
+        {
+            // A late answer: alive up to that frame, silent since the next.
+            self.silent_from = Some(r.tx.cycle + 1);
+        }
+        if self.silent_from.is_none() {
+            self.silent_from = Some(expected.unwrap_or(k));
+        }
         self.consecutive_misses = self.consecutive_misses.saturating_add(1);
         self.misses_total += 1;
-        if !self.lost && self.consecutive_misses >= lost_after {
+        if !self.lost && self.silence_periods(k) >= lost_after_periods {
             self.lost = true;
             self.lost_at_cycle = k;
             return Seen::BecameLost;
         }
         Seen::Missed
+    }
+
+    /// Periods since the oldest unanswered frame was due (0: the joint answered the last frame).
+    pub fn silence_periods(&self, k: u64) -> u64 {
+        self.silent_from.map_or(0, |from| k.saturating_sub(from))
+    }
+
+    /// The drive reports a fault: AL error, or CiA 402 fault (reaction).
+    pub fn faulted(&self) -> bool {
+        self.al_error()
+            || matches!(
+                self.cia(),
+                Cia402State::Fault | Cia402State::FaultReactionActive
+            )
     }
 
     pub fn al(&self) -> Option<AlState> {

@@ -196,14 +196,41 @@ impl Args {
     }
 }
 
+/// A run that did not end as it should: the one-line reason and the exit status (README, "Exit
+/// status"): 1 error, 3 stopped on request, 4 start-up failed, 5 control interrupted (quick stop,
+/// or every joint lost), 6 controller fault. 2 is clap's usage error.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Exit {
+    pub code: u8,
+    pub reason: String,
+}
+
+impl From<String> for Exit {
+    fn from(reason: String) -> Exit {
+        Exit { code: 1, reason }
+    }
+}
+
+pub mod exit_code {
+    pub const ERROR: u8 = 1;
+    pub const STOPPED: u8 = 3;
+    pub const STARTUP_FAILED: u8 = 4;
+    pub const INTERRUPTED: u8 = 5;
+    pub const CONTROLLER_FAULT: u8 = 6;
+}
+
 /// The end of a run, for `run`'s exit code and `launch`'s summary.
 pub struct RunSummary {
-    pub completed: bool,
+    pub end: cycle::EndReason,
+    pub interruptions: u64,
     pub error: Option<String>,
     pub kind: ControllerKind,
     pub clock: ClockMode,
     pub cycles: u64,
     pub control_cycles: u64,
+    /// Control cycles reached (0: control never started) and planned.
+    pub control_cycles_done: u64,
+    pub control_cycles_planned: u64,
     pub period_ns: u64,
     pub wall_s: f64,
     pub control_wall_s: f64,
@@ -232,6 +259,45 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// Ok only when the trajectory completed without a quick stop or a controller fault.
+    pub fn exit(&self) -> Result<(), Exit> {
+        use cycle::EndReason as E;
+        let fail = |code, reason: String| Err(Exit { code, reason });
+        match (self.end, &self.error) {
+            (E::Completed, None) if self.interruptions == 0 => Ok(()),
+            (E::Completed, None) => fail(
+                exit_code::INTERRUPTED,
+                format!(
+                    "the trajectory completed, but control was interrupted {} time(s) (quick stop \
+                     or every joint lost): see the events",
+                    self.interruptions
+                ),
+            ),
+            (E::StopRequested, None) => fail(
+                exit_code::STOPPED,
+                format!(
+                    "stopped on request after {} of {} control cycles",
+                    self.control_cycles_done, self.control_cycles_planned
+                ),
+            ),
+            (E::StartupFailed, e) => fail(
+                exit_code::STARTUP_FAILED,
+                e.clone().unwrap_or_else(|| "start-up failed".into()),
+            ),
+            (E::ControllerFault, e) => fail(
+                exit_code::CONTROLLER_FAULT,
+                e.clone().unwrap_or_else(|| "controller fault".into()),
+            ),
+            (_, Some(e)) => fail(exit_code::ERROR, e.clone()),
+            (E::BusSetup, None) => fail(exit_code::ERROR, "bus set-up failed".into()),
+        }
+    }
+
+    /// True once control ran: a run that never got there has no table to show.
+    pub fn reached_control(&self) -> bool {
+        self.control_cycles_done > 0
+    }
+
     pub fn count(&self, kind: EventKind) -> usize {
         self.events.counts.get(&(kind as u16)).copied().unwrap_or(0) as usize
     }
@@ -522,7 +588,14 @@ pub fn start(
                 "disabled".into()
             };
             Some(RunSummary {
-                completed: out.completed && out.error.is_none(),
+                end: out.end,
+                interruptions: out.interruptions,
+                control_cycles_done: if b.control_start.load(Relaxed) > 0 {
+                    b.control_cycle.load(Relaxed) + 1
+                } else {
+                    0
+                },
+                control_cycles_planned: cfg.cycle_count(),
                 error: out.error,
                 kind,
                 clock,
@@ -618,7 +691,7 @@ pub fn start(
     Ok(Running { board, thread })
 }
 
-pub fn main(args: Args) -> Result<(), String> {
+pub fn main(args: Args) -> Result<(), Exit> {
     let (cfg, kind, clock) = args.configure()?;
     let inject = args.inject.resolve(&cfg)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
@@ -632,17 +705,7 @@ pub fn main(args: Args) -> Result<(), String> {
     print!("{}", s.render_timing());
     print!("{}", s.render_events());
     print!("{}", s.render_log());
-    match (s.completed, s.error) {
-        (true, _) => Ok(()),
-        (false, Some(e)) => Err(e),
-        // Every other way the loop ends sets an error (identity mismatch, start-up timeout,
-        // controller fault): this is SIGTERM/SIGINT or `rtmaster stop`, an orderly stop (joints to
-        // SAFE-OP, queue drained), which exits 0 so systemd does not mark the unit failed.
-        (false, None) => {
-            eprintln!("rtmaster: stopped on request before the trajectory completed");
-            Ok(())
-        }
-    }
+    s.exit()
 }
 
 #[cfg(test)]

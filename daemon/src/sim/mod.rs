@@ -8,7 +8,7 @@ mod report_figures;
 mod run;
 
 pub use divergence::DivergenceCheck;
-pub use run::{SimOutcome, simulate, simulate_with_delay};
+pub use run::{Gap, SimOptions, SimOutcome, simulate, simulate_with, simulate_with_delay};
 
 use crate::logger::{self, RunInfo};
 pub use crate::master::ScenarioArg;
@@ -46,6 +46,11 @@ pub struct Args {
     /// Apply each new torque this long after t_k (a bus's transport delay), µs; rounded to sub-steps.
     #[arg(long, default_value_t = 0.0)]
     pub torque_delay_us: f64,
+    /// `CYCLE:PERIODS`: from control cycle CYCLE the master does not run for PERIODS periods while
+    /// the leg's physics does (the drives hold their torque): a realtime stall, deterministic.
+    /// Repeatable.
+    #[arg(long, value_name = "CYCLE:PERIODS", value_parser = parse_gap)]
+    pub inject_gap: Vec<Gap>,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -61,6 +66,24 @@ pub struct Args {
     /// Run the whole reproduction study and write `reproduction.md` and figures into DIR.
     #[arg(long, value_name = "DIR")]
     pub report: Option<PathBuf>,
+}
+
+fn parse_gap(s: &str) -> Result<Gap, String> {
+    let (c, p) = s
+        .split_once(':')
+        .ok_or_else(|| format!("{s:?}: expected CYCLE:PERIODS"))?;
+    let num = |what: &str, v: &str| {
+        v.parse::<u64>()
+            .map_err(|_| format!("{s:?}: {what} {v:?} is not a whole number"))
+    };
+    let periods = num("PERIODS", p)?;
+    if periods == 0 {
+        return Err(format!("{s:?}: PERIODS must be at least 1"));
+    }
+    Ok(Gap {
+        at: num("CYCLE", c)?,
+        periods,
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -184,6 +207,7 @@ pub fn main(args: Args) -> Result<(), String> {
     let delay_substeps = (args.torque_delay_us * 1e3 / cfg.model.substep_ns as f64)
         .round()
         .max(0.0) as u32;
+    let gaps = args.inject_gap.as_slice();
     // Each controller runs on its own thread: the runs are independent.
     type RunResult = Result<(SimOutcome, Vec<csv::TraceRow>, Option<PathBuf>), String>;
     let results: Vec<RunResult> = std::thread::scope(|scope| {
@@ -218,16 +242,19 @@ pub fn main(args: Args) -> Result<(), String> {
                             cfg.cycle.period_ns as f64,
                         ));
                     }
-                    let outcome =
-                        simulate_with_delay(cfg, kind, &check, delay_substeps, &mut |r| {
-                            if want_trace {
-                                trace.push(csv::TraceRow::from_record(r));
-                            }
-                            if let Some((producer, _, _)) = &log {
-                                // The simulation outruns real time: wait for room rather than drop.
-                                producer.push_cycle_waiting(r);
-                            }
-                        });
+                    let opts = SimOptions {
+                        delay_substeps,
+                        gaps,
+                    };
+                    let outcome = simulate_with(cfg, kind, &check, &opts, &mut |r| {
+                        if want_trace {
+                            trace.push(csv::TraceRow::from_record(r));
+                        }
+                        if let Some((producer, _, _)) = &log {
+                            // The simulation outruns real time: wait for room rather than drop.
+                            producer.push_cycle_waiting(r);
+                        }
+                    });
                     let session = match log {
                         Some((producer, handle, session)) => {
                             producer.push_event_waiting(&end_event(cfg, &outcome));

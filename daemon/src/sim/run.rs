@@ -6,7 +6,7 @@
 
 use super::divergence::{Divergence, DivergenceCheck};
 use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG, MAX_JOINTS};
-use rtmaster_shared::control::ControllerBank;
+use rtmaster_shared::control::{ControllerBank, Sample};
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
 use rtmaster_shared::model::{Encoder, LegIntegrator, LegState};
 use rtmaster_shared::record::{CycleRecord, WkcVerdict};
@@ -43,6 +43,45 @@ pub fn simulate_with_delay(
     delay_substeps: u32,
     sink: &mut dyn FnMut(&CycleRecord),
 ) -> SimOutcome {
+    let opts = SimOptions {
+        delay_substeps,
+        gaps: &[],
+    };
+    simulate_with(cfg, kind, check, &opts, sink)
+}
+
+/// A stretch of `periods` cycles from control cycle `at` in which the master does not run while
+/// the leg's physics does: what a realtime stall of the master does. The drives hold the last
+/// torque; when the master runs again (at `at + periods`) the sample in hand is the one latched at
+/// t_at, and the next one spans the whole gap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Gap {
+    pub at: u64,
+    pub periods: u64,
+}
+
+impl Gap {
+    fn covers(&self, k: u64) -> bool {
+        k >= self.at && k - self.at < self.periods
+    }
+}
+
+/// How a simulated run departs from the ideal bus.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimOptions<'a> {
+    /// Each new torque reaches the joints this many sub-steps after t_k.
+    pub delay_substeps: u32,
+    /// Stretches in which the master does not run (`--inject-gap`).
+    pub gaps: &'a [Gap],
+}
+
+pub fn simulate_with(
+    cfg: &Config,
+    kind: ControllerKind,
+    check: &DivergenceCheck,
+    opts: &SimOptions,
+    sink: &mut dyn FnMut(&CycleRecord),
+) -> SimOutcome {
     let n = cfg.joint_count();
     let legs = cfg.legs.len();
     let integrator = LegIntegrator::from_config(cfg);
@@ -59,20 +98,44 @@ pub fn simulate_with_delay(
         joint_count: n as u8,
         ..CycleRecord::default()
     };
-    let mut counts = [0i32; MAX_JOINTS];
+    let mut samples = [None::<Sample>; MAX_JOINTS];
     let mut torque = [0.0f64; MAX_JOINTS];
     let mut previous = [0.0f64; MAX_JOINTS];
-    let delay = delay_substeps.min(substeps);
+    let delay = opts.delay_substeps.min(substeps);
     let mut divergence = None;
     let total = cfg.cycle_count();
+    let mut ran_last_cycle = true;
+    let mut skipped = 0u64;
     let mut k = 0;
     while k < total {
-        for (j, enc) in encoders.iter().enumerate() {
-            counts[j] = enc.counts(states[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG].q_rad);
+        if ran_last_cycle {
+            // The reply to frame k−1 latched the encoders at t_k.
+            for (j, enc) in encoders.iter().enumerate() {
+                let q = states[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG].q_rad;
+                samples[j] = Some(Sample {
+                    counts: enc.counts(q),
+                    latch_k: k,
+                });
+            }
         }
-        let fault = bank.step(k, &counts[..n], &mut torque[..n], &mut record.joints[..n]);
+        if opts.gaps.iter().any(|g| g.covers(k)) {
+            // The master sleeps through t_k: no frame, the drives hold their torque.
+            for (leg, state) in states.iter_mut().enumerate() {
+                let t: [f64; JOINTS_PER_LEG] =
+                    std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
+                integrator.step(state, &t, substeps);
+            }
+            previous = torque;
+            ran_last_cycle = false;
+            skipped += 1;
+            k += 1;
+            continue;
+        }
+        ran_last_cycle = true;
+        let fault = bank.step_latched(k, &samples[..n], &mut torque[..n], &mut record.joints[..n]);
         record.cycle = k;
         record.scheduled_ns = k * cfg.cycle.period_ns;
+        record.missed_deadlines_total = skipped;
         for j in &mut record.joints[..n] {
             j.torque_actual_nm = j.torque_cmd_nm;
             j.al_state = AL_STATE_OP;

@@ -117,3 +117,136 @@ fn same_configuration_gives_bit_identical_runs() {
     };
     assert_eq!(collect(), collect());
 }
+
+/// Per joint: RMS of e over records with `from ≤ cycle`, 10⁻³ deg; and the whole run's table.
+fn run_gapped(
+    cfg: &Config,
+    kind: ControllerKind,
+    gaps: &[Gap],
+    from: u64,
+) -> (SimOutcome, Vec<f64>) {
+    let n = cfg.joint_count();
+    let (mut sum, mut count) = (vec![0.0; n], 0u64);
+    let opts = SimOptions {
+        delay_substeps: 0,
+        gaps,
+    };
+    let o = simulate_with(cfg, kind, &DivergenceCheck::default(), &opts, &mut |r| {
+        if r.cycle >= from {
+            count += 1;
+            for (s, j) in sum.iter_mut().zip(r.joints()) {
+                *s += j.error_rad * j.error_rad;
+            }
+        }
+    });
+    let rms = sum
+        .iter()
+        .map(|s| (s / count.max(1) as f64).sqrt().to_degrees() * 1e3)
+        .collect();
+    (o, rms)
+}
+
+/// Issue 11: a stall of the master (no cycle for N periods while the leg moves on with its torques
+/// held) costs no tracking beyond the physics of the hold, because the law times its samples by
+/// their latch. Gaps of 1, 3 and 8 periods at rest, accelerating, at full speed, decelerating.
+#[test]
+fn gaps_of_up_to_8_periods_barely_change_the_tracking() {
+    let cfg = Config::default_config();
+    for kind in [ControllerKind::Tdc, ControllerKind::StTdc] {
+        let base = run(&cfg, kind);
+        for periods in [1, 3, 8] {
+            for at in [700, 2000, 4500, 12300] {
+                let gaps = [Gap { at, periods }];
+                let (o, _) = run_gapped(&cfg, kind, &gaps, 0);
+                assert!(o.divergence.is_none(), "{kind:?} gap {periods}@{at}");
+                for (g, b) in o.table.joints.iter().zip(&base.table.joints) {
+                    let ratio = g.rms_error_mdeg / b.rms_error_mdeg;
+                    let extra_peak = g.peak_error_mdeg - b.peak_error_mdeg;
+                    eprintln!(
+                        "MEASURED {kind:?} gap {periods} at {at}: {} RMS ×{ratio:.3}, peak {extra_peak:+.2} mdeg",
+                        g.joint
+                    );
+                    assert!(
+                        extra_peak < 10.0,
+                        "{kind:?} gap {periods}@{at} {}: peak +{extra_peak}",
+                        g.joint
+                    );
+                    // ST-TDC's 8-period gaps are the documented exception (docs/design.md): its
+                    // torque chatters by one encoder count of velocity × M̄/L, and a held extreme of
+                    // that chatter is a real disturbance to a law whose gain sits near 2·J_eff.
+                    if kind == ControllerKind::Tdc || periods <= 3 {
+                        assert!(
+                            ratio < 1.1,
+                            "{kind:?} gap {periods}@{at} {}: RMS ×{ratio}",
+                            g.joint
+                        );
+                    } else {
+                        assert!(
+                            ratio < 1.8,
+                            "{kind:?} gap {periods}@{at} {}: RMS ×{ratio}",
+                            g.joint
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// During a 20-period gap the leg drifts for real; the bound is on the reaction: from 0.3 s after
+/// the gap the error is back within 1.2× that of the run without the gap, over the same window.
+#[test]
+fn after_a_20_period_gap_the_controller_recovers_within_0_3_s() {
+    let cfg = Config::default_config();
+    for kind in [ControllerKind::Tdc, ControllerKind::StTdc] {
+        for at in [700, 2000, 4500, 12300] {
+            let gaps = [Gap { at, periods: 20 }];
+            let from = at + 20 + 300;
+            let (_, base) = run_gapped(&cfg, kind, &[], from);
+            let (o, gapped) = run_gapped(&cfg, kind, &gaps, from);
+            assert!(o.divergence.is_none());
+            for (j, (g, b)) in gapped.iter().zip(&base).enumerate() {
+                eprintln!(
+                    "MEASURED {kind:?} gap 20 at {at}: joint {j} RMS from +0.3 s ×{:.3}",
+                    g / b
+                );
+                assert!(g / b < 1.2, "{kind:?} gap 20@{at} joint {j}: {g} vs {b}");
+            }
+        }
+    }
+}
+
+/// The gap is a stretch without master cycles: no records there, and the record after it carries
+/// the sample latched when the gap began (compared with the desired state of that instant).
+#[test]
+fn a_gap_leaves_no_records_and_uses_the_sample_latched_before_it() {
+    let mut cfg = Config::default_config();
+    cfg.cycle.duration_s = 2.0;
+    let mut cycles = Vec::new();
+    let mut after = None;
+    let opts = SimOptions {
+        delay_substeps: 0,
+        gaps: &[Gap {
+            at: 1500,
+            periods: 5,
+        }],
+    };
+    simulate_with(
+        &cfg,
+        ControllerKind::Tdc,
+        &DivergenceCheck::default(),
+        &opts,
+        &mut |r| {
+            cycles.push(r.cycle);
+            if r.cycle == 1505 {
+                after = Some(*r);
+            }
+        },
+    );
+    assert!(cycles.contains(&1499) && cycles.contains(&1505));
+    assert!((1500..1505).all(|k| !cycles.contains(&k)));
+    let r = after.unwrap();
+    let tr = rtmaster_shared::trajectory::Quintic::from_config(&cfg.trajectory);
+    assert_eq!(r.joints[0].q_des_rad, tr.sample(1.5).q_rad);
+    assert_eq!(r.missed_deadlines_total, 5);
+}

@@ -136,6 +136,9 @@ impl ControllerKind {
 pub struct ControllerConfig {
     pub kind: ControllerKind,
     pub lambda_per_s: f64,
+    /// How long a joint that comes back into control (after a quick stop, a drive fault, a loss)
+    /// takes to re-enter the trajectory from where it stands (0 = jump straight onto it).
+    pub reentry_s: f64,
     pub tdc: TdcConfig,
     pub st_tdc: StTdcConfig,
 }
@@ -203,7 +206,9 @@ pub enum LostJointReaction {
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
     pub service_prefix: String,
-    pub lost_after_missed_cycles: u32,
+    /// A joint silent this long (no reply newer than the last one) is lost; shorter silences are
+    /// ridden through with its torque held, as its drive holds it (docs/design.md).
+    pub lost_after_silence_ms: u32,
     pub on_joint_lost: LostJointReaction,
     pub lockstep_reply_timeout_ms: u32,
 }

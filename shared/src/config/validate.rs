@@ -267,6 +267,13 @@ impl Config {
             1e-3,
             1e4,
         )?;
+        in_range(
+            f,
+            "controller.reentry_s",
+            self.controller.reentry_s,
+            0.0,
+            10.0,
+        )?;
         for (i, g) in self.controller.tdc.gain_kgm2.iter().enumerate() {
             positive(f, &format!("controller.tdc.gain_kgm2[{i}]"), *g)?;
         }
@@ -330,12 +337,18 @@ impl Config {
                 "must be 1..=64 characters of [A-Za-z0-9_-]",
             ));
         }
-        if !(1..=10_000).contains(&self.bus.lost_after_missed_cycles) {
+        let silence = self.bus.lost_after_silence_ms;
+        let period_ms = self.cycle.period_ns as f64 / 1e6;
+        if (silence as f64) < period_ms || silence > self.drive.watchdog_ms {
             return Err(ConfigError::invalid(
                 f,
-                "bus.lost_after_missed_cycles",
-                self.bus.lost_after_missed_cycles,
-                "must lie in [1, 10000]",
+                "bus.lost_after_silence_ms",
+                silence,
+                &format!(
+                    "must lie in [one period ({period_ms} ms), drive.watchdog_ms ({})]: a joint \
+                     silent longer than its watchdog has already turned its torque off",
+                    self.drive.watchdog_ms
+                ),
             ));
         }
         if self.bus.lockstep_reply_timeout_ms == 0 {

@@ -82,6 +82,22 @@ impl JointLaw {
 
     /// A step whose sample comes `gap` ≥ 1 periods after the previous fresh one.
     pub fn step_after(&mut self, sp: &Setpoint, q_rad: f64, gap: u32) -> LawOutput {
+        self.step_timed(sp, sp.qdd_rad_s2, q_rad, gap)
+    }
+
+    /// The general step. `sp` is the desired state at the instant `q_rad` was latched (the error
+    /// and its rate compare like with like); `qdd_ff_rad_s2` is the desired acceleration over the
+    /// interval in which the torque will act. They are the same instant unless the master woke
+    /// late: after a stall the sample in hand was latched before it, while the torque acts from now
+    /// on. τ(t−L) stays the last torque applied (crediting the acceleration measured across a gap to
+    /// the mean torque over the gap instead was tried and measured worse: docs/design.md).
+    pub fn step_timed(
+        &mut self,
+        sp: &Setpoint,
+        qdd_ff_rad_s2: f64,
+        q_rad: f64,
+        gap: u32,
+    ) -> LawOutput {
         if !self.primed {
             self.reset(q_rad);
         }
@@ -109,7 +125,7 @@ impl JointLaw {
             Gain::Adaptive(g) => g.update_after(s, gap),
         };
         let tde = self.torque_applied_nm - m * a_prev;
-        let torque = tde + m * (sp.qdd_rad_s2 + 2.0 * lambda * e_dot + lambda * lambda * e);
+        let torque = tde + m * (qdd_ff_rad_s2 + 2.0 * lambda * e_dot + lambda * lambda * e);
         self.q_prev2 = self.q_prev;
         self.q_prev = q_rad;
         self.gap_prev = gap;

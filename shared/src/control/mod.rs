@@ -13,7 +13,7 @@ pub use law::{Gain, JointLaw, LawOutput};
 use crate::config::{Config, ControllerKind, JOINTS_PER_LEG, MAX_JOINTS};
 use crate::model::Encoder;
 use crate::record::JointCycle;
-use crate::trajectory::Quintic;
+use crate::trajectory::{Quintic, ReentryBlend};
 use crate::units::quantize_torque_nm;
 
 /// A controller output that must not reach a drive.
@@ -30,11 +30,22 @@ impl std::fmt::Display for ControllerFault {
     }
 }
 
+/// One joint's newest sample as the bus delivered it: encoder counts, and the control cycle at whose
+/// instant they were latched (the TxPDO's latch: the reply to frame c is latched at t_{c+1}).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Sample {
+    pub counts: i32,
+    pub latch_k: u64,
+}
+
 pub struct ControllerBank {
     kind: ControllerKind,
     laws: [JointLaw; MAX_JOINTS],
-    /// Cycle of each joint's last fresh sample (None: none since start or reset).
-    last_fresh_k: [Option<u64>; MAX_JOINTS],
+    /// Latch cycle of each joint's last sample used (None: none since start or re-entry).
+    last_latch_k: [Option<u64>; MAX_JOINTS],
+    /// Each joint's way back onto the trajectory after it was out of control (None: on it).
+    reentry: [Option<ReentryBlend>; MAX_JOINTS],
+    reentry_s: f64,
     encoders: [Encoder; MAX_JOINTS],
     torque_limit_nm: [f64; MAX_JOINTS],
     joint_count: usize,
@@ -75,7 +86,9 @@ impl ControllerBank {
         ControllerBank {
             kind,
             laws,
-            last_fresh_k: [None; MAX_JOINTS],
+            last_latch_k: [None; MAX_JOINTS],
+            reentry: [None; MAX_JOINTS],
+            reentry_s: c.reentry_s,
             encoders: std::array::from_fn(|j| Encoder::for_joint(cfg, j.min(n - 1))),
             torque_limit_nm: std::array::from_fn(|j| {
                 cfg.robot.drives[j % JOINTS_PER_LEG].torque_limit_nm
@@ -95,9 +108,10 @@ impl ControllerBank {
         self.joint_count
     }
 
-    /// Cycle k (t_k = k·L) on the encoder counts latched at t_k (bus order). Writes the saturated,
-    /// quantised torques into `torque_nm` and the per-joint diagnostics into `diag`. On a non-finite
-    /// output the faulting joint's torque is 0 and the first fault is returned; the others are computed.
+    /// Cycle k (t_k = k·L) on the encoder counts latched at t_k (bus order): every sample is fresh
+    /// and on time, as in `sim` and lockstep. Writes the saturated, quantised torques into
+    /// `torque_nm` and the per-joint diagnostics into `diag`. On a non-finite output the faulting
+    /// joint's torque is 0 and the first fault is returned; the others are computed.
     pub fn step(
         &mut self,
         k: u64,
@@ -105,43 +119,72 @@ impl ControllerBank {
         torque_nm: &mut [f64],
         diag: &mut [JointCycle],
     ) -> Result<(), ControllerFault> {
-        self.step_fresh(k, counts, None, torque_nm, diag)
+        let mut samples = [None; MAX_JOINTS];
+        for (s, &c) in samples.iter_mut().zip(counts) {
+            *s = Some(Sample {
+                counts: c,
+                latch_k: k,
+            });
+        }
+        self.step_latched(k, &samples[..counts.len()], torque_nm, diag)
     }
 
-    /// As [`step`](Self::step), where `fresh[j] == false` says joint j's count was not refreshed
-    /// since the last cycle (its reply is missing): that joint's torque is held and its law does not
-    /// advance. Cycles may also be skipped (k jumps after a missed deadline): each law then uses the
-    /// real spacing since its last fresh sample.
-    pub fn step_fresh(
+    /// The torque that acts from t_{k_apply} on, from each joint's newest sample as the bus
+    /// delivered it (docs/design.md, "Samples timed by their latch").
+    ///
+    /// A sample is used once: its spacing from the joint's previous one comes from their latch
+    /// instants (not from the master's cycle index, which jumps over a stall while the sample in
+    /// hand was latched before it), its error is taken against the desired state at its latch
+    /// instant, and the feed-forward acceleration is the one for the interval the torque acts in.
+    /// A joint without a sample newer than the last one used (`None`, or an old latch) holds its
+    /// torque and its law does not advance, as its drive holds the torque when a frame is lost.
+    pub fn step_latched(
         &mut self,
-        k: u64,
-        counts: &[i32],
-        fresh: Option<&[bool]>,
+        k_apply: u64,
+        samples: &[Option<Sample>],
         torque_nm: &mut [f64],
         diag: &mut [JointCycle],
     ) -> Result<(), ControllerFault> {
-        let sp = self.trajectory.sample(k as f64 * self.period_s);
+        let t_apply_s = k_apply as f64 * self.period_s;
+        let nominal_apply = self.trajectory.sample(t_apply_s);
         let mut fault = None;
         for j in 0..self.joint_count {
-            let q = self.encoders[j].angle_rad(counts[j]);
             let d = &mut diag[j];
-            d.q_des_rad = sp.q_rad;
-            d.qd_des_rad_s = sp.qd_rad_s;
-            d.qdd_des_rad_s2 = sp.qdd_rad_s2;
-            d.q_meas_rad = q;
-            d.error_rad = sp.q_rad - q;
-            d.position_counts = counts[j];
-            if fresh.is_some_and(|f| !f[j]) && self.last_fresh_k[j].is_some() {
+            let fresh = samples[j].filter(|s| self.last_latch_k[j].is_none_or(|l| s.latch_k > l));
+            let Some(sample) = fresh else {
                 let held = self.laws[j].hold();
                 torque_nm[j] = held;
                 d.torque_cmd_nm = held;
                 continue;
+            };
+            let t_latch_s = sample.latch_k as f64 * self.period_s;
+            let nominal_latch = if sample.latch_k == k_apply {
+                nominal_apply
+            } else {
+                self.trajectory.sample(t_latch_s)
+            };
+            let (sp, ff) = match &self.reentry[j] {
+                Some(b) => (
+                    b.apply(t_latch_s, nominal_latch),
+                    b.apply(t_apply_s, nominal_apply).qdd_rad_s2,
+                ),
+                None => (nominal_latch, nominal_apply.qdd_rad_s2),
+            };
+            if self.reentry[j].is_some_and(|b| b.finished(t_latch_s)) {
+                self.reentry[j] = None;
             }
-            let gap = self.last_fresh_k[j].map_or(1, |last| {
-                k.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
+            let q = self.encoders[j].angle_rad(sample.counts);
+            d.q_des_rad = sp.q_rad;
+            d.qd_des_rad_s = sp.qd_rad_s;
+            d.qdd_des_rad_s2 = ff;
+            d.q_meas_rad = q;
+            d.error_rad = sp.q_rad - q;
+            d.position_counts = sample.counts;
+            let gap = self.last_latch_k[j].map_or(1, |last| {
+                (sample.latch_k - last).clamp(1, u64::from(u32::MAX)) as u32
             });
-            self.last_fresh_k[j] = Some(k);
-            let out = self.laws[j].step_after(&sp, q, gap);
+            self.last_latch_k[j] = Some(sample.latch_k);
+            let out = self.laws[j].step_timed(&sp, ff, q, gap);
             let limit = self.torque_limit_nm[j];
             let applied = if out.torque_nm.is_finite() && out.gain_kgm2.is_finite() {
                 quantize_torque_nm(
@@ -177,11 +220,18 @@ impl ControllerBank {
         fault.map_or(Ok(()), Err)
     }
 
-    /// Forget joint j's history (it was not in control) so its next step starts from `counts`.
-    pub fn reset_joint(&mut self, j: usize, counts: i32) {
-        let q = self.encoders[j].angle_rad(counts);
+    /// Joint j comes back into control at cycle `k` (after a quick stop, a drive fault, a loss)
+    /// from `sample`, where its brake held it: its history is forgotten (τ_{k−1} = 0: the drive
+    /// applied nothing) and its reference re-enters the trajectory through a
+    /// [`ReentryBlend`] from where the joint is, instead of jumping onto a trajectory that moved on.
+    pub fn reenter(&mut self, j: usize, sample: Sample) {
+        let q = self.encoders[j].angle_rad(sample.counts);
         self.laws[j].reset(q);
-        self.last_fresh_k[j] = None;
+        self.last_latch_k[j] = None;
+        self.reentry[j] = (self.reentry_s > 0.0).then(|| {
+            let t_s = sample.latch_k as f64 * self.period_s;
+            ReentryBlend::new(t_s, self.reentry_s, q, &self.trajectory.sample(t_s))
+        });
     }
 
     /// Tell the law what the drive applied last period when it differs from the command

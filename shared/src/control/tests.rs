@@ -204,20 +204,113 @@ fn skipped_cycles_and_stale_samples_do_not_kick_the_torque() {
     }
     let before = torque;
     let gain_before = bank.gain_kgm2(1);
-    let mut fresh = [true; MAX_JOINTS];
-    fresh[1] = false;
-    bank.step_fresh(
-        50,
-        &[0; MAX_JOINTS][..n],
-        Some(&fresh[..n]),
-        &mut torque[..n],
-        &mut diag[..n],
-    )
-    .unwrap();
+    // Joint 1's newest sample is the one already used (latched at 49): stale.
+    let mut samples = [None; MAX_JOINTS];
+    for (j, s) in samples[..n].iter_mut().enumerate() {
+        *s = Some(Sample {
+            counts: 0,
+            latch_k: if j == 1 { 49 } else { 50 },
+        });
+    }
+    bank.step_latched(50, &samples[..n], &mut torque[..n], &mut diag[..n])
+        .unwrap();
     assert_eq!(torque[1], before[1], "a stale joint's torque is held");
     assert_eq!(
         bank.gain_kgm2(1),
         gain_before,
         "a stale joint's gain does not move"
     );
+}
+
+/// After a stall the sample in hand was latched before it. Compared with the desired state at its
+/// latch instant it shows the true tracking error (here: none, the joint follows q_d exactly);
+/// compared with the desired state at the master's cycle index it would show the distance the
+/// trajectory moved during the stall as error.
+#[test]
+fn a_sample_latched_before_a_stall_is_judged_at_its_latch_instant() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    let tr = crate::trajectory::Quintic::from_config(&cfg.trajectory);
+    let enc: Vec<crate::model::Encoder> = (0..n)
+        .map(|j| crate::model::Encoder::for_joint(&cfg, j))
+        .collect();
+    let counts_at = |j: usize, k: u64| enc[j].counts(tr.sample(k as f64 * L).q_rad);
+    let sample = |k_latch: u64| -> Vec<Option<Sample>> {
+        (0..n)
+            .map(|j| {
+                Some(Sample {
+                    counts: counts_at(j, k_latch),
+                    latch_k: k_latch,
+                })
+            })
+            .collect()
+    };
+    let mut bank = ControllerBank::new(&cfg, ControllerKind::Tdc);
+    let mut torque = [0.0; MAX_JOINTS];
+    let mut diag = [JointCycle::default(); MAX_JOINTS];
+    // Mid-move (1.5 s: the fastest point, 0.218 rad/s), on time.
+    for k in 1400..1500 {
+        bank.step_latched(k, &sample(k), &mut torque[..n], &mut diag[..n])
+            .unwrap();
+    }
+    let quantum = enc[0].resolution_rad();
+    // The master wakes 8 periods late: the sample in hand is the one latched at 1500.
+    bank.step_latched(1508, &sample(1500), &mut torque[..n], &mut diag[..n])
+        .unwrap();
+    let moved = tr.sample(1.508).q_rad - tr.sample(1.5).q_rad;
+    assert!(moved > 100.0 * quantum, "the trajectory moved {moved} rad");
+    for d in &diag[..n] {
+        assert!(d.error_rad.abs() <= quantum, "error {} rad", d.error_rad);
+        assert_eq!(d.q_des_rad, tr.sample(1.5).q_rad);
+        assert_eq!(
+            d.qdd_des_rad_s2,
+            tr.sample(1.508).qdd_rad_s2,
+            "feed-forward for now"
+        );
+    }
+    // The next sample comes 9 periods after the previous one: velocity from the real spacing.
+    bank.step_latched(1509, &sample(1509), &mut torque[..n], &mut diag[..n])
+        .unwrap();
+    for d in &diag[..n] {
+        assert!(d.error_rad.abs() <= quantum);
+        assert!(
+            (d.qd_meas_rad_s - tr.sample(1.5045).qd_rad_s).abs() < 2.0 * quantum / (9.0 * L),
+            "velocity {} over 9 periods",
+            d.qd_meas_rad_s
+        );
+    }
+}
+
+/// A joint re-entering control starts from where it stands: no error, no jump in torque.
+#[test]
+fn reentry_starts_from_where_the_joint_stands() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    let mut bank = ControllerBank::new(&cfg, ControllerKind::Tdc);
+    let mut torque = [0.0; MAX_JOINTS];
+    let mut diag = [JointCycle::default(); MAX_JOINTS];
+    // The trajectory is at 10° (1.5 s); the joint was stopped at 0.
+    let held = Sample {
+        counts: 0,
+        latch_k: 1500,
+    };
+    for j in 0..n {
+        bank.reenter(j, held);
+    }
+    bank.step_latched(1500, &vec![Some(held); n], &mut torque[..n], &mut diag[..n])
+        .unwrap();
+    for j in 0..n {
+        assert!(diag[j].error_rad.abs() < 1e-12, "{:?}", diag[j]);
+        assert!(diag[j].qd_des_rad_s.abs() < 1e-12);
+        assert!(torque[j].abs() < 1e-3, "joint {j}: {} N·m", torque[j]);
+    }
+    // Jumping onto the trajectory instead: a 10° error at once.
+    let mut jump = cfg.clone();
+    jump.controller.reentry_s = 0.0;
+    let mut bank = ControllerBank::new(&jump, ControllerKind::Tdc);
+    bank.reenter(0, held);
+    bank.step_latched(1500, &vec![Some(held); n], &mut torque[..n], &mut diag[..n])
+        .unwrap();
+    assert!(diag[0].error_rad > 0.17);
+    assert!(torque[0].abs() > 1.0, "{} N·m", torque[0]);
 }

@@ -165,12 +165,19 @@ pub enum EventKind {
     RunFinished = 2,
     /// A joint changed AL state (value = new state code, value2 = old).
     JointStateChanged = 10,
-    /// A joint missed `lost_after_missed_cycles` replies in a row (value = misses).
+    /// A joint was silent for `bus.lost_after_silence_ms` (value = silence, ms).
     JointLost = 11,
     /// A lost joint answered again and was brought back (value = cycles it was lost).
     JointRecovered = 12,
-    /// The others were quick-stopped because a joint was lost.
+    /// The others were quick-stopped because a joint was lost (value 0) or its drive faulted (1).
     QuickStop = 13,
+    /// Every joint fell silent at once: a bus or host stall, not joint failures (value = cycles
+    /// silent; value2 = 0: ridden through, torques held; 1: it reached the loss budget and every
+    /// joint is lost).
+    BusStall = 14,
+    /// A drive reported a fault: AL error or CiA 402 fault (value = AL status code, value2 = CiA
+    /// 402 error code), logged before the master acknowledges it.
+    DriveFault = 15,
     /// The loop woke after one or more deadlines had passed (value = cycles skipped, value2 = lateness ns).
     DeadlineMissed = 20,
     /// Warnings of this kind were suppressed by the rate limit (value = count).

@@ -1,6 +1,10 @@
 //! Reference trajectories: the paper's fifth-order rest-to-rest moves, 0 → A → 0 → …, one move every
 //! `move_duration_s` (paper Fig. 4: 20° every 3 s, the same for every joint).
 
+mod reentry;
+
+pub use reentry::ReentryBlend;
+
 use crate::config::TrajectoryConfig;
 use crate::units::deg_to_rad;
 
