@@ -101,6 +101,7 @@ struct Run {
     stdout: String,
     stderr: String,
     ok: bool,
+    code: Option<i32>,
     session: PathBuf,
     dir: PathBuf,
     events: Vec<Event>,
@@ -186,6 +187,7 @@ fn launch(test: &str, config: Option<&Path>, args: &[&str]) -> Run {
         stdout,
         stderr,
         ok: out.status.success(),
+        code: out.status.code(),
         session,
         dir,
         events,
@@ -348,6 +350,64 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
             "joint {j} holds the last commanded torque"
         );
     }
+    // Tracking (issue 11): the stall costs no more than the physics of holding the torque for
+    // 5.5 ms. The first sample after it is the one latched before it, judged at its latch instant;
+    // the next spans the gap. Over the 100 cycles after the stall the peak |e| stays within
+    // 10 ×10⁻³ deg of the undisturbed simulation's over the same cycles (the law timed by the
+    // master's cycle index reached 237 ×10⁻³ deg after such a stall, with a −12.9 N·m kick).
+    let sim_csv = run.dir.join("sim.csv");
+    let sim = Command::new(rtmaster_bin())
+        .args([
+            "sim",
+            "--controller",
+            "st-tdc",
+            "--duration",
+            "0.8",
+            "--no-log",
+            "--csv",
+        ])
+        .arg(&sim_csv)
+        .output()
+        .expect("sim");
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let sim_text = std::fs::read_to_string(&sim_csv).unwrap();
+    let header: Vec<&str> = sim_text.lines().next().unwrap().split(',').collect();
+    let sim_rows: Vec<Vec<f64>> = sim_text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let control = |k: u64| k - k0;
+    for (j, name) in joint_names().iter().enumerate() {
+        let col = header
+            .iter()
+            .position(|h| *h == format!("{name}.e_rad"))
+            .unwrap()
+            - 1;
+        let window = control(resumed)..control(resumed) + 100;
+        let sim_peak = sim_rows
+            .iter()
+            .filter(|r| window.contains(&(r[0] as u64)))
+            .map(|r| r[col].abs().to_degrees() * 1e3)
+            .fold(0.0f64, f64::max);
+        let rt_peak = state
+            .cycles()
+            .into_iter()
+            .filter(|&k| (resumed..resumed + 100).contains(&k))
+            .map(|k| state.get(k, &format!("error_rad[{j}]")).abs().to_degrees() * 1e3)
+            .fold(0.0f64, f64::max);
+        eprintln!(
+            "MEASURED stall 5.5: {name} peak |e| over 100 cycles after it {rt_peak:.2}, sim without a stall {sim_peak:.2} (10⁻³ deg)"
+        );
+        assert!(
+            rt_peak < sim_peak + 10.0,
+            "{name}: peak |e| {rt_peak} ×10⁻³ deg after the stall, undisturbed sim {sim_peak}"
+        );
+    }
     // No joint was lost over the stall (elsewhere in the run the VM may lose one on its own).
     assert!(
         run.events("JointLost")
@@ -379,7 +439,13 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
 fn stall_longer_than_the_drive_watchdog_trips_every_joint_and_they_come_back() {
     let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let dir = temp_dir("stallwd_cfg");
-    let cfg = config_with(&dir, &[("watchdog_ms = 100 ", "watchdog_ms = 20 ")]);
+    let cfg = config_with(
+        &dir,
+        &[
+            ("watchdog_ms = 100 ", "watchdog_ms = 20 "),
+            ("lost_after_silence_ms = 50", "lost_after_silence_ms = 10"),
+        ],
+    );
     let (run, resumed) = launch_stall("stallwd", Some(&cfg), 200, 30.5);
     let ev = run
         .events("DeadlineMissed")
@@ -427,10 +493,22 @@ fn stall_longer_than_the_drive_watchdog_trips_every_joint_and_they_come_back() {
             "joint {j} back to OP, enabled, after the trip"
         );
     }
+    // Each trip is logged as a DriveFault before the master acknowledges it (the event's cycle is
+    // at or before the first cycle that shows the joint out of error again).
+    let faults = run.events("DriveFault");
+    assert!(faults.len() >= n, "a DriveFault per joint: {}", run.stdout);
+    // The run completes after the recovery, and says control was interrupted (exit status 5).
+    assert_eq!(
+        run.code,
+        Some(5),
+        "completed but interrupted: {}\n{}",
+        run.stdout,
+        run.stderr
+    );
     assert!(
-        run.ok,
-        "the run completes after the recovery: {}\n{}",
-        run.stdout, run.stderr
+        run.stderr.contains("control was interrupted"),
+        "{}",
+        run.stderr
     );
 }
 

@@ -9,6 +9,10 @@ const OPERATION_ENABLED: &str = "4";
 const QUICK_STOP_ACTIVE: &str = "5";
 
 fn launch_lockstep(prefix: &str, csv: &std::path::Path) -> String {
+    launch_lockstep_with(prefix, csv, &[])
+}
+
+fn launch_lockstep_with(prefix: &str, csv: &std::path::Path, extra: &[&str]) -> String {
     let out = rtmaster()
         .args([
             "launch",
@@ -21,6 +25,7 @@ fn launch_lockstep(prefix: &str, csv: &std::path::Path) -> String {
             "--prefix",
             prefix,
         ])
+        .args(extra)
         .arg("--csv")
         .arg(csv)
         .output()
@@ -82,6 +87,54 @@ fn lockstep_twice_is_identical_and_equals_sim() {
     let last = ta.lines().last().unwrap();
     let q: f64 = last.split(',').nth(4).unwrap().parse().unwrap();
     assert!(q.abs() > 1e-4, "hip did not move: {last}");
+}
+
+/// A stall of the master in lockstep (`--inject-stall`, virtual time: the deadlines are skipped
+/// while every emulator's replica runs through them with its torque held) equals `sim
+/// --inject-gap` bit for bit: the deterministic twin of the realtime stall (issue 11).
+#[test]
+fn a_lockstep_stall_equals_the_sim_gap() {
+    let dir = temp_dir("lockstep_gap");
+    let (a, s) = (dir.join("a.csv"), dir.join("sim.csv"));
+    let out = launch_lockstep_with(&unique_prefix("ls_gap"), &a, &["--inject-stall", "300:8.5"]);
+    assert!(out.contains("missed deadlines 8"), "{out}");
+    let st = Command::new(rtmaster_bin())
+        .args([
+            "sim",
+            "--controller",
+            "st-tdc",
+            "--duration",
+            "0.6",
+            "--no-log",
+            "--inject-gap",
+            "300:8",
+            "--csv",
+        ])
+        .arg(&s)
+        .output()
+        .expect("sim");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let (ta, ts) = (
+        std::fs::read_to_string(&a).unwrap(),
+        std::fs::read_to_string(&s).unwrap(),
+    );
+    assert_eq!(
+        ta.lines().count(),
+        601 - 8,
+        "header + 600 control cycles − the gap"
+    );
+    assert!(
+        ta == ts,
+        "lockstep with a stall differs from sim with the gap"
+    );
+    assert!(
+        !ta.contains(",300,") && ta.contains(",308,"),
+        "the gap is 300..=307"
+    );
 }
 
 /// SIGKILL one joint: it is declared lost, the others quick-stop, and its restart brings everyone

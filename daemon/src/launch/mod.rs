@@ -76,6 +76,7 @@ fn emulator_program(given: Option<PathBuf>) -> Result<EmulatorProgram, String> {
 
 pub fn main(args: Args) -> Result<(), master::Exit> {
     let (cfg, kind, clock) = args.run.configure()?;
+    let cfg_for_watch = cfg.clone();
     let inject = args.run.inject.resolve(&cfg)?;
     let emulator = emulator_program(args.emulator)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
@@ -112,10 +113,14 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     }
     let tty = std::io::stderr().is_terminal();
     let mut last_print = Instant::now();
+    let mut startup = master::StartupWatch::new();
     while !running.is_finished() {
         std::thread::sleep(Duration::from_millis(20));
         if let Some(msg) = children.check_exits() {
             eprintln!("\rrtmaster launch: {msg}");
+        }
+        if let Some(line) = startup.poll(&board, &cfg_for_watch) {
+            eprintln!("\rrtmaster launch: {line}");
         }
         if tty && last_print.elapsed() > Duration::from_millis(200) {
             last_print = Instant::now();

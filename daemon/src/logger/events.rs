@@ -151,7 +151,9 @@ impl RateLimit {
     }
 
     pub fn judge(&mut self, ev: &EventRecord) -> Verdict {
-        if ev.kind != EventKind::DeadlineMissed {
+        // Only single-period misses are rate-limited: a stall of several periods is rare and is
+        // what an engineer looks for next to a tracking spike.
+        if ev.kind != EventKind::DeadlineMissed || ev.value >= 2.0 {
             return Verdict::Emit;
         }
         if self.in_window < self.limit {

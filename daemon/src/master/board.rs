@@ -72,6 +72,8 @@ pub mod identity {
 
 #[derive(Default)]
 pub struct JointBoard {
+    /// A reply of this session has been seen (a joint never seen is "not seen", not lost).
+    pub seen: AtomicBool,
     pub al_state: AtomicU8,
     pub statusword: AtomicU16,
     pub al_status_code: AtomicU16,

@@ -356,6 +356,9 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
                             0.0,
                         ));
                     }
+                    if !ever[j] {
+                        jb.seen.store(true, Relaxed);
+                    }
                     ever[j] = true;
                 }
                 Seen::BecameLost if ever[j] => {

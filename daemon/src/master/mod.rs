@@ -437,6 +437,94 @@ impl Running {
     pub fn is_finished(&self) -> bool {
         self.thread.is_finished()
     }
+
+    /// Wait for the end, saying every few seconds of start-up what it still waits for.
+    pub fn wait_reporting_startup(self, cfg: &Config) -> RunSummary {
+        let mut waiting = StartupWatch::new();
+        while !self.is_finished() {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            if let Some(line) = waiting.poll(&self.board, cfg) {
+                eprintln!("rtmaster: {line}");
+            }
+        }
+        self.wait()
+    }
+}
+
+/// After 3 s of start-up, and every 5 s from then on: which joints start-up waits for, in what
+/// state, on which service and prefix (a user who started the daemon alone sees what is missing).
+pub struct StartupWatch {
+    started: std::time::Instant,
+    next_s: f64,
+}
+
+impl Default for StartupWatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StartupWatch {
+    pub fn new() -> StartupWatch {
+        StartupWatch {
+            started: std::time::Instant::now(),
+            next_s: 3.0,
+        }
+    }
+
+    pub fn poll(&mut self, board: &Board, cfg: &Config) -> Option<String> {
+        let t = self.started.elapsed().as_secs_f64();
+        if t < self.next_s || board.phase.load(Relaxed) != board::phase::STARTING {
+            return None;
+        }
+        self.next_s = t + 5.0;
+        Some(startup_waiting(board, cfg, t))
+    }
+}
+
+/// One line: every joint start-up still waits for, with the reason.
+pub fn startup_waiting(board: &Board, cfg: &Config, waited_s: f64) -> String {
+    use rtmaster_shared::bus::AlState;
+    let names = ServiceNames::from_config(cfg);
+    let mut parts = Vec::new();
+    for (j, name) in cfg.joint_names().enumerate() {
+        let jb = &board.joints[j];
+        let al = jb.al_state.load(Relaxed);
+        let why = if !jb.seen.load(Relaxed) {
+            format!("no reply on {}", names.joint_reply(name))
+        } else if jb.identity.load(Relaxed) == board::identity::MISMATCH {
+            "identity refused".to_string()
+        } else if AlState::from_u8(al & !rtmaster_shared::bus::AL_ERROR_FLAG) == Some(AlState::Op)
+            && al & rtmaster_shared::bus::AL_ERROR_FLAG == 0
+        {
+            continue;
+        } else {
+            let state = AlState::from_u8(al & !rtmaster_shared::bus::AL_ERROR_FLAG)
+                .map_or("unknown", |a| a.as_str());
+            let id = match jb.identity.load(Relaxed) {
+                board::identity::REQUESTED => ", identity check pending",
+                board::identity::OK => "",
+                _ => ", identity not yet requested",
+            };
+            format!(
+                "AL {state}{}{id}",
+                if al & rtmaster_shared::bus::AL_ERROR_FLAG != 0 {
+                    "+ERR"
+                } else {
+                    ""
+                }
+            )
+        };
+        parts.push(format!("{name} ({why})"));
+    }
+    if parts.is_empty() {
+        parts.push("every joint in OP; enabling drives".into());
+    }
+    format!(
+        "start-up: waiting {waited_s:.0} s on prefix {:?} for {}",
+        names.prefix,
+        parts.join(", ")
+    )
 }
 
 fn master_id() -> u64 {
@@ -695,13 +783,14 @@ pub fn main(args: Args) -> Result<(), Exit> {
     let (cfg, kind, clock) = args.configure()?;
     let inject = args.inject.resolve(&cfg)?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
+    let cfg_for_wait = cfg.clone();
     let running = start(cfg, kind, clock, args.csv.clone(), inject)?;
     eprintln!(
         "rtmaster: daemon running on prefix {prefix:?} ({} clock, {})",
         clock.as_str(),
         kind.as_str()
     );
-    let s = running.wait();
+    let s = running.wait_reporting_startup(&cfg_for_wait);
     print!("{}", s.render_timing());
     print!("{}", s.render_events());
     print!("{}", s.render_log());
