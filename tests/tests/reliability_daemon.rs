@@ -202,7 +202,7 @@ fn killed_daemon_log_is_recoverable() {
     );
     next.signal(libc::SIGTERM);
     let (st, _) = next.wait_timeout(Duration::from_secs(10));
-    assert!(st.success(), "{}", next.stderr_text());
+    assert_eq!(st.code(), Some(3), "stopped on request: {}", next.stderr_text());
     let all = mcap_files(&logs);
     assert_eq!(
         all.len(),
@@ -270,9 +270,10 @@ fn sigterm_and_sigint_bring_joints_to_safe_op_and_exit_zero() {
             );
         }
         assert!(out.contains("events:"), "summary printed: {out}");
-        assert!(
-            st.success(),
-            "SIG{} is an orderly stop and exits 0: {:?}\n{}",
+        assert_eq!(
+            st.code(),
+            Some(3),
+            "SIG{} is an orderly stop and exits 3 (stopped on request): {:?}\n{}",
             name.to_uppercase(),
             st,
             d.stderr_text()

@@ -101,8 +101,9 @@ fn loaded_cores_no_crash_misses_counted_and_reported() {
         out.status.code().is_some(),
         "no crash (killed by a signal?): {err}"
     );
+    // 0: completed; 5: completed, but the load interrupted control (a quick stop), said so.
     assert!(
-        out.status.success(),
+        matches!(out.status.code(), Some(0) | Some(5)),
         "the loaded run completes: {text}\n{err}"
     );
     let head = text.lines().find(|l| l.contains(" cycles (")).unwrap();
