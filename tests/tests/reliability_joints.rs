@@ -254,7 +254,7 @@ fn frozen_joint_beyond_the_limit_is_lost_then_recovered() {
         .parse()
         .unwrap();
     eprintln!(
-        "MEASURED freeze 200 ms, limit 3: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×, recovered {rec}×"
+        "MEASURED freeze 200 ms, budget 50 ms: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×, recovered {rec}×"
     );
     assert!(incomplete >= LOST_AFTER, "{before:?} → {after:?}");
     assert!(gap > LOST_AFTER, "a gap of {gap} cycles");
@@ -285,7 +285,7 @@ fn frozen_joint_within_the_limit_is_counted_not_lost() {
         .parse()
         .unwrap();
     eprintln!(
-        "MEASURED freeze 200 ms, limit 1000: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×"
+        "MEASURED freeze 200 ms, budget 1000 ms: {incomplete} INCOMPLETE cycles, longest reply gap {gap} cycles, lost {lost}×"
     );
     assert!(incomplete >= LOST_AFTER, "{before:?} → {after:?}");
     assert_eq!(lost, 0, "{s}");
