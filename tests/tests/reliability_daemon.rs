@@ -202,7 +202,12 @@ fn killed_daemon_log_is_recoverable() {
     );
     next.signal(libc::SIGTERM);
     let (st, _) = next.wait_timeout(Duration::from_secs(10));
-    assert_eq!(st.code(), Some(3), "stopped on request: {}", next.stderr_text());
+    assert_eq!(
+        st.code(),
+        Some(3),
+        "stopped on request: {}",
+        next.stderr_text()
+    );
     let all = mcap_files(&logs);
     assert_eq!(
         all.len(),

@@ -408,5 +408,10 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
         .args(["stop", "--prefix", &prefix])
         .output();
     let (st, _) = d.wait_timeout(Duration::from_secs(10));
-    assert_eq!(st.code(), Some(3), "stopped on request: {}", d.stderr_text());
+    assert_eq!(
+        st.code(),
+        Some(3),
+        "stopped on request: {}",
+        d.stderr_text()
+    );
 }
