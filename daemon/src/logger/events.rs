@@ -191,8 +191,18 @@ mod tests {
             &names,
         );
         assert_eq!(t, "knee: AL state OP -> SAFE-OP+ERR");
-        let t = render(&ev(EventKind::JointLost, 7, 3.0, 0.0), &names);
-        assert_eq!(t, "joint#7: lost after 3 missed replies");
+        let t = render(&ev(EventKind::JointLost, 7, 50.0, 0.0), &names);
+        assert_eq!(t, "joint#7: lost after 50 ms of silence");
+        let t = render(&ev(EventKind::BusStall, NO_JOINT, 4.0, 0.0), &names);
+        assert_eq!(
+            t,
+            "bus or host stall: every joint silent for 4 cycles, ridden through with torques held"
+        );
+        let t = render(&ev(EventKind::DriveFault, 1, 27.0, 0x8130 as f64), &names);
+        assert_eq!(
+            t,
+            "knee: drive fault, AL status code 0x001B, CiA 402 error code 0x8130"
+        );
         let t = render(
             &ev(EventKind::DeadlineMissed, NO_JOINT, 2.0, 1500.0),
             &names,
