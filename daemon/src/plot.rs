@@ -11,7 +11,7 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// One named series of (x, y) points.
@@ -20,11 +20,13 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
 }
 
-/// A vertical marker at a time: one event of the log (`kind` as logged, e.g. `JointLost`).
+/// A vertical marker at a time: one event of the log (`kind` as logged, e.g. `JointLost`), and
+/// the joint it is about, if any (named in the legend: a joint's figure also marks the others').
 #[derive(Debug, Clone, PartialEq)]
 pub struct Marker {
     pub time_s: f64,
     pub kind: String,
+    pub joint: Option<String>,
 }
 
 /// Series colours in order: the first series of every panel is blue, the second red, …
@@ -84,12 +86,16 @@ enum Key {
     Text,
 }
 
+fn legend_row_px() -> i32 {
+    (LEGEND_FONT_PX * 1.45) as i32
+}
+
 fn draw_legend(
     area: &DrawingArea<BitMapBackend, Shift>,
     rows: &[(Key, String)],
 ) -> Result<(), String> {
     let font = ("sans-serif", LEGEND_FONT_PX).into_font();
-    let row_px = (LEGEND_FONT_PX * 1.45) as i32;
+    let row_px = legend_row_px();
     for (i, (key, text)) in rows.iter().enumerate() {
         let y = 14 + i as i32 * row_px;
         let mid = y + (LEGEND_FONT_PX * 0.5) as i32;
@@ -117,6 +123,46 @@ fn draw_legend(
             .map_err(e)?;
     }
     Ok(())
+}
+
+/// Characters of a legend's indented text row that fit the legend column.
+const LEGEND_NAME_CHARS: usize = 26;
+
+/// `names` comma-separated in rows of at most `width` characters, at most `rows` rows; what does
+/// not fit is counted ("+3 more"), so a legend row never runs past the figure's edge.
+pub fn wrap_names<'a>(
+    names: impl Iterator<Item = &'a str>,
+    width: usize,
+    rows: usize,
+) -> Vec<String> {
+    let names: Vec<&str> = names.collect();
+    let mut out: Vec<String> = Vec::new();
+    for (i, name) in names.iter().enumerate() {
+        let rest = names.len() - i;
+        let more = format!("+{rest} more");
+        match out.last_mut() {
+            Some(line) if line.len() + 2 + name.len() <= width => {
+                line.push_str(", ");
+                line.push_str(name);
+                continue;
+            }
+            _ => {}
+        }
+        if out.len() == rows {
+            // No row left: the last one gives up its tail to say how many are missing.
+            let line = out.last_mut().expect("rows > 0");
+            while line.len() + 2 + more.len() > width && line.contains(", ") {
+                let cut = line.rfind(", ").expect("checked");
+                line.truncate(cut);
+            }
+            let shown: usize = out.iter().map(|l| l.split(", ").count()).sum();
+            let line = out.last_mut().expect("rows > 0");
+            line.push_str(&format!(", +{} more", names.len() - shown));
+            return out;
+        }
+        out.push(name.to_string());
+    }
+    out
 }
 
 /// Draw stacked panels sharing the x axis; each panel has its own y label (with its unit) and
@@ -170,9 +216,25 @@ fn draw_panels(
         .iter()
         .filter(|m| m.time_s >= x0 && m.time_s <= x1)
         .collect();
-    let mut kinds: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut kinds: BTreeMap<&str, (usize, BTreeSet<&str>)> = BTreeMap::new();
     for m in &shown {
-        *kinds.entry(m.kind.as_str()).or_default() += 1;
+        let (n, joints) = kinds.entry(m.kind.as_str()).or_default();
+        *n += 1;
+        joints.extend(m.joint.as_deref());
+    }
+    let mut event_rows = std::collections::VecDeque::new();
+    if markers.is_some() {
+        if kinds.is_empty() {
+            event_rows.push_back((Key::Text, "events: none".to_string()));
+        }
+        for (kind, (n, joints)) in &kinds {
+            event_rows.push_back((Key::Dashed(marker_color(kind)), format!("{kind} ×{n}")));
+            event_rows.extend(
+                wrap_names(joints.iter().copied(), LEGEND_NAME_CHARS, 2)
+                    .into_iter()
+                    .map(|l| (Key::Text, format!("    {l}"))),
+            );
+        }
     }
     let areas = root.split_evenly((panels.len(), 1));
     for (index, (area, (y_label, series))) in areas.iter().zip(panels).enumerate() {
@@ -221,14 +283,18 @@ fn draw_panels(
                 .map_err(e)?;
             rows.push((Key::Line(color), s.name.to_string()));
         }
-        // The event kinds once, beside the top panel: the lines are the same on every panel.
-        if markers.is_some() && index == 0 {
-            if kinds.is_empty() {
-                rows.push((Key::Text, "events: none".to_string()));
-            }
-            for (kind, n) in &kinds {
-                rows.push((Key::Dashed(marker_color(kind)), format!("{kind} ×{n}")));
-            }
+        // The event kinds once: the lines are the same on every panel, so their legend starts
+        // beside the top one and flows on into the next panels' columns when it is long.
+        let room = (PANEL_HEIGHT_PX as usize - 20) / legend_row_px() as usize;
+        if index + 1 == panels.len() && event_rows.len() > room.saturating_sub(rows.len()) {
+            // The last column: cut, saying so, rather than draw past the figure's edge.
+            event_rows.truncate(room.saturating_sub(rows.len() + 1));
+            event_rows.push_back((Key::Text, "(more event kinds: inspect)".to_string()));
+        }
+        while rows.len() < room
+            && let Some(row) = event_rows.pop_front()
+        {
+            rows.push(row);
         }
         draw_legend(&legend_area, &rows)?;
     }

@@ -47,13 +47,20 @@ pub fn control_range(log: &Log) -> std::ops::Range<usize> {
     first..last
 }
 
-/// The log's events as markers, in seconds since the run's start.
+/// The log's events as markers, in seconds since the run's start. An event about a joint says so
+/// by starting its sentence with the joint's name (`r_knee_pitch: lost after 3 missed replies`).
 pub fn markers(log: &Log) -> Vec<Marker> {
     log.rosout
         .iter()
         .map(|l| Marker {
             time_s: log.time_s(l.stamp_ns),
             kind: l.function.clone(),
+            joint: l
+                .msg
+                .split_once(':')
+                .map(|(name, _)| name)
+                .filter(|name| log.joint_names.iter().any(|j| j == name))
+                .map(str::to_string),
         })
         .collect()
 }

@@ -60,14 +60,17 @@ fn time_panels_draw_series_markers_and_a_legend_beside_the_plot() {
         Marker {
             time_s: 0.25,
             kind: "JointLost".into(),
+            joint: Some("r_knee_pitch".into()),
         },
         Marker {
             time_s: 0.5,
             kind: "JointRecovered".into(),
+            joint: None,
         },
         Marker {
             time_s: 5.0,
             kind: "JointLost".into(),
+            joint: None,
         }, // outside the data: not drawn
     ];
     time_panels(
@@ -143,4 +146,31 @@ fn log_histogram_shows_a_single_cycle_in_the_tail() {
     );
     assert!(tail >= 5, "the one cycle at 900 is visible ({tail} pixels)");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn wrapped_joint_names_fit_the_legend_and_count_what_is_left_out() {
+    let names = [
+        "r_hip_pitch",
+        "r_knee_pitch",
+        "r_ankle_pitch",
+        "l_hip_pitch",
+        "l_knee_pitch",
+        "l_ankle_pitch",
+    ];
+    let rows = wrap_names(names.iter().copied(), 26, 2);
+    assert_eq!(
+        rows,
+        ["r_hip_pitch, r_knee_pitch", "r_ankle_pitch, +3 more"]
+    );
+    assert!(rows.iter().all(|r| r.len() <= 26));
+    assert_eq!(
+        wrap_names(names[..2].iter().copied(), 26, 2),
+        ["r_hip_pitch, r_knee_pitch"]
+    );
+    assert_eq!(
+        wrap_names(names[..3].iter().copied(), 26, 2),
+        ["r_hip_pitch, r_knee_pitch", "r_ankle_pitch"]
+    );
+    assert!(wrap_names(std::iter::empty(), 26, 2).is_empty());
 }

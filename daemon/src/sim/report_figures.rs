@@ -33,6 +33,7 @@ fn trace(cfg: &Config, kind: ControllerKind) -> Trace {
     t.events.extend(outcome.divergence.map(|d| Marker {
         time_s: d.time_s,
         kind: "Diverged".into(),
+        joint: Some(d.joint),
     }));
     t
 }

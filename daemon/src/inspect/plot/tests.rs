@@ -6,10 +6,11 @@ use rtmaster_shared::config::DEFAULT_TOML;
 
 const PERIOD_NS: u64 = 1_000_000;
 
-fn event(cycle: u64, kind: &str) -> LogMsg {
+fn event(cycle: u64, kind: &str, msg: &str) -> LogMsg {
     LogMsg {
         stamp_ns: cycle * PERIOD_NS,
         function: kind.into(),
+        msg: msg.into(),
         line: cycle as u32,
         ..LogMsg::default()
     }
@@ -64,11 +65,24 @@ fn daemon_like_log() -> Log {
         });
     }
     log.rosout = vec![
-        event(100, "RunStarted"),
-        event(800, "JointLost"),
-        event(2099, "RunFinished"),
+        event(100, "RunStarted", "run started, period 1000000 ns"),
+        event(
+            800,
+            "JointLost",
+            "r_knee_pitch: lost after 3 missed replies",
+        ),
+        event(2099, "RunFinished", "run finished after 2000 cycles"),
     ];
     log
+}
+
+#[test]
+fn markers_name_the_joint_an_event_is_about() {
+    let m = markers(&daemon_like_log());
+    assert_eq!(m.len(), 3);
+    assert_eq!((m[1].kind.as_str(), m[1].time_s), ("JointLost", 0.8));
+    assert_eq!(m[1].joint.as_deref(), Some("r_knee_pitch"));
+    assert_eq!(m[0].joint, None, "\"run started, …\" is about no joint");
 }
 
 #[test]
