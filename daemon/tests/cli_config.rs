@@ -109,3 +109,57 @@ fn sim_json_reports_both_controllers() {
         assert!(c["table"]["joints"][0]["rms_error_mdeg"].as_f64().unwrap() > 0.0);
     }
 }
+
+#[test]
+fn arrays_longer_than_the_structure_are_refused_naming_file_key_and_count() {
+    let cases = [
+        (
+            "link_lengths_m = [0.2258, 0.201]",
+            "link_lengths_m = [0.2258, 0.201, 0.3]",
+            "`robot.link_lengths_m` = 3 entries: must have exactly 2 entries",
+        ),
+        (
+            "joints = [\"l_hip_pitch\", \"l_knee_pitch\", \"l_ankle_pitch\"]",
+            "joints = [\"l_hip_pitch\", \"l_knee_pitch\", \"l_ankle_pitch\", \"r_hip_pitch\"]",
+            "`legs[1].joints` = 4 entries: must have exactly 3 entries",
+        ),
+    ];
+    for (i, (from, to, expected)) in cases.into_iter().enumerate() {
+        let text = default_toml();
+        assert!(text.contains(from), "{from}");
+        let path = temp_file(&format!("long{i}.toml"), &text.replace(from, to));
+        for args in [&["config", "--check"][..], &["sim", "--config"][..]] {
+            let err = refused(args, &path);
+            assert!(err.contains(&path.display().to_string()), "{err}");
+            assert!(err.contains(expected), "{err}");
+        }
+    }
+}
+
+#[test]
+fn a_substep_too_small_for_the_period_is_refused() {
+    let text = default_toml().replace("substep_ns = 50_000", "substep_ns = 1");
+    let path = temp_file("substep.toml", &text);
+    let err = refused(&["config", "--check"], &path);
+    assert!(err.contains("`model.substep_ns` = 1"), "{err}");
+    assert!(err.contains("at least 4800 ns"), "{err}");
+}
+
+#[test]
+fn the_prefix_option_is_checked_like_the_config_key() {
+    for args in [
+        &["run", "--duration", "1", "--prefix", "../escape"][..],
+        &["launch", "--duration", "1", "--prefix", "a/b"][..],
+        &["status", "--prefix", "with space"][..],
+        &["stop", "--prefix", ""][..],
+    ] {
+        let out = rtmaster().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        assert!(
+            err.contains("config command line: key `--prefix`"),
+            "{args:?}: {err}"
+        );
+        assert!(err.contains("[A-Za-z0-9_-]"), "{args:?}: {err}");
+    }
+}

@@ -56,10 +56,11 @@ pub fn request(
 }
 
 fn names_of(args: &StatusArgs) -> Result<ServiceNames, String> {
-    let cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
-    Ok(ServiceNames::new(
-        args.prefix.as_deref().unwrap_or(&cfg.bus.service_prefix),
-    ))
+    let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
+    if let Some(p) = &args.prefix {
+        cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
+    }
+    Ok(ServiceNames::new(&cfg.bus.service_prefix))
 }
 
 pub fn render(r: &StatusReply) -> String {

@@ -178,7 +178,7 @@ impl Args {
             cfg.cycle.duration_s = d;
         }
         if let Some(p) = &self.prefix {
-            cfg.bus.service_prefix = p.clone();
+            cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
         }
         if let Some(d) = &self.log_dir {
             cfg.log.dir = d.display().to_string();

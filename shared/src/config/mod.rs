@@ -8,6 +8,7 @@ mod validate;
 pub use error::ConfigError;
 pub use scenario::Scenario;
 pub use schema::*;
+pub use validate::{check_service_prefix, min_substep_ns};
 
 use std::path::Path;
 
@@ -28,6 +29,9 @@ impl Config {
     /// Parse and validate TOML text; `source` names the file in error messages.
     pub fn from_toml_str(text: &str, source: &str) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::parse(source, text, &e))?;
+        let raw: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::parse(source, text, &e))?;
+        validate::exact_shape(source, &raw, &cfg)?;
         cfg.validate(source)?;
         Ok(cfg)
     }
@@ -101,6 +105,13 @@ impl Config {
             .iter()
             .enumerate()
             .find_map(|(li, leg)| leg.joints.iter().position(|j| j == name).map(|ji| (li, ji)))
+    }
+
+    /// `--prefix` from the command line, checked by the rule of `bus.service_prefix`.
+    pub fn override_service_prefix(&mut self, prefix: &str) -> Result<(), ConfigError> {
+        validate::check_service_prefix("command line", "--prefix", prefix)?;
+        self.bus.service_prefix = prefix.to_string();
+        Ok(())
     }
 
     /// Apply a scenario chosen on the command line.

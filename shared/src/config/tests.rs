@@ -100,3 +100,106 @@ fn syntax_error_reports_line() {
         other => panic!("{other}"),
     }
 }
+
+#[test]
+fn arrays_longer_or_shorter_than_the_structure_are_refused_naming_the_key() {
+    let cases = [
+        (
+            "link_lengths_m = [0.2258, 0.201]",
+            "link_lengths_m = [0.2258, 0.201, 0.1]",
+            "robot.link_lengths_m",
+            "3 entries",
+            "exactly 2",
+        ),
+        (
+            "joints = [\"r_hip_pitch\", \"r_knee_pitch\", \"r_ankle_pitch\"]",
+            "joints = [\"r_hip_pitch\", \"r_knee_pitch\", \"r_ankle_pitch\", \"l_hip_pitch\"]",
+            "legs[0].joints",
+            "4 entries",
+            "exactly 3",
+        ),
+        (
+            "gain_kgm2 = [0.0185, 0.0154, 0.0154]",
+            "gain_kgm2 = [0.0185, 0.0154, 0.0154, 0.0154]",
+            "controller.tdc.gain_kgm2",
+            "4 entries",
+            "exactly 3",
+        ),
+        (
+            "kappa = [0.2, 0.2, 0.2]",
+            "kappa = [0.2, 0.2]",
+            // Too short is the parser's error, with line and column.
+            "kappa",
+            "invalid length 2",
+            "expected an array of length 3",
+        ),
+    ];
+    for (from, to, key, value, reason) in cases {
+        assert!(DEFAULT_TOML.contains(from), "{from}");
+        let e = with(|t| t.replacen(from, to, 1)).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("test.toml"), "{msg}");
+        assert!(msg.contains(key), "{key}: {msg}");
+        assert!(msg.contains(value) && msg.contains(reason), "{msg}");
+    }
+    // A leg of 64 joints.
+    let many: Vec<String> = (0..64).map(|i| format!("\"j{i}\"")).collect();
+    let e = with(|t| {
+        t.replacen(
+            "joints = [\"r_hip_pitch\", \"r_knee_pitch\", \"r_ankle_pitch\"]",
+            &format!("joints = [{}]", many.join(", ")),
+            1,
+        )
+    })
+    .unwrap_err();
+    assert_eq!(
+        e,
+        ConfigError::Invalid {
+            file: "test.toml".into(),
+            key: "legs[0].joints".into(),
+            value: "64 entries".into(),
+            reason: "must have exactly 3 entries".into()
+        }
+    );
+}
+
+#[test]
+fn leg_names_are_unique() {
+    let e = with(|t| t.replace("name = \"left\"", "name = \"right\"")).unwrap_err();
+    assert!(e.to_string().contains("legs[1].name"), "{e}");
+    assert!(e.to_string().contains("unique"), "{e}");
+}
+
+#[test]
+fn substep_is_bounded_so_the_emulators_physics_stays_inside_the_period() {
+    let e = with(|t| t.replace("substep_ns = 50_000", "substep_ns = 1")).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("model.substep_ns` = 1"), "{msg}");
+    assert!(msg.contains("at least 4800 ns for 6 joints"), "{msg}");
+    // 4 µs divides the period but 6 legs' worth of emulators would take > 1/4 of it.
+    assert!(with(|t| t.replace("substep_ns = 50_000", "substep_ns = 4_000")).is_err());
+    assert!(with(|t| t.replace("substep_ns = 50_000", "substep_ns = 5_000")).is_ok());
+    // The bound: physics per period within a quarter of it, whatever the period.
+    for joints in [3, 6, 12] {
+        let substeps_per_ms = 1_000_000 / min_substep_ns(joints);
+        let cost_ns = joints as u64 * substeps_per_ms * validate::LEG_SUBSTEP_COST_NS;
+        assert!(cost_ns <= 250_000, "{joints} joints: {cost_ns} ns per 1 ms");
+    }
+}
+
+#[test]
+fn the_command_line_prefix_obeys_the_config_rule() {
+    let mut c = Config::default_config();
+    c.override_service_prefix("bench-2").unwrap();
+    assert_eq!(c.bus.service_prefix, "bench-2");
+    for bad in ["", "a/b", "../x", "with space", &"x".repeat(65)] {
+        let e = c.override_service_prefix(bad).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("command line") && msg.contains("--prefix"),
+            "{msg}"
+        );
+        assert!(msg.contains("[A-Za-z0-9_-]"), "{msg}");
+        assert_eq!(c.bus.service_prefix, "bench-2", "unchanged");
+    }
+}

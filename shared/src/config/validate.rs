@@ -4,6 +4,86 @@ use super::{Config, ConfigError, JOINTS_PER_LEG, MAX_LEGS};
 
 type Check = Result<(), ConfigError>;
 
+/// Upper bound of one emulator's cost to integrate its whole leg (`joint-emulator/src/replica.rs`)
+/// over one sub-step, ns: measured ≈ 0.1 µs (`rtmaster sim`, 2 controllers × 2 legs × 2000 cycles
+/// at 1 000 sub-steps per period: 0.85 s of CPU), doubled for a loaded machine.
+pub const LEG_SUBSTEP_COST_NS: u64 = 200;
+
+/// Share of a period the emulators' physics may take together: they all run on
+/// `realtime.emulator_cpu`, each integrating its leg every period, beside the OS and the master's
+/// housekeeping on that core.
+pub const PHYSICS_SHARE_OF_PERIOD: u64 = 4; // one quarter
+
+/// The smallest `model.substep_ns` for `joints` emulators: their physics per period,
+/// `joints × (period / substep) × LEG_SUBSTEP_COST_NS`, stays within a quarter of the period
+/// whatever the period, i.e. `substep ≥ joints × LEG_SUBSTEP_COST_NS × 4`. For the default 6
+/// joints: 4.8 µs (the default 50 µs costs ≈ 2.4 % of the period); for 12 joints 9.6 µs.
+pub fn min_substep_ns(joints: usize) -> u64 {
+    joints as u64 * LEG_SUBSTEP_COST_NS * PHYSICS_SHARE_OF_PERIOD
+}
+
+/// The rule for `bus.service_prefix`, shared with the command line's `--prefix` (`key` names
+/// whichever gave it): it becomes part of shared-memory and socket file names.
+pub fn check_service_prefix(file: &str, key: &str, prefix: &str) -> Check {
+    if prefix.is_empty()
+        || prefix.len() > 64
+        || !prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(ConfigError::invalid(
+            file,
+            key,
+            format!("{prefix:?}"),
+            "must be 1..=64 characters of [A-Za-z0-9_-]",
+        ));
+    }
+    Ok(())
+}
+
+/// Every array of the file has exactly the length the structure gives it. Fixed-size arrays
+/// (`link_lengths_m`, a leg's `joints`, per-joint gains) are filled from the first entries by the
+/// parser, which drops the rest without a word: a third link length or a fourth joint was ignored.
+/// `raw` is the file as plain TOML, compared with the parsed configuration written back.
+pub(super) fn exact_shape(file: &str, raw: &toml::Table, cfg: &Config) -> Check {
+    let parsed = toml::Table::try_from(cfg).expect("config serialises");
+    let raw = toml::Value::Table(raw.clone());
+    compare_shape(file, "", &raw, &toml::Value::Table(parsed))
+}
+
+fn compare_shape(file: &str, key: &str, raw: &toml::Value, parsed: &toml::Value) -> Check {
+    use toml::Value;
+    match (raw, parsed) {
+        (Value::Table(r), Value::Table(p)) => {
+            for (k, rv) in r {
+                if let Some(pv) = p.get(k) {
+                    let sub = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
+                    compare_shape(file, &sub, rv, pv)?;
+                }
+            }
+        }
+        (Value::Array(r), Value::Array(p)) => {
+            if r.len() != p.len() {
+                return Err(ConfigError::invalid(
+                    file,
+                    key,
+                    format!("{} entries", r.len()),
+                    &format!("must have exactly {} entries", p.len()),
+                ));
+            }
+            for (i, (rv, pv)) in r.iter().zip(p).enumerate() {
+                compare_shape(file, &format!("{key}[{i}]"), rv, pv)?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
 fn positive(file: &str, key: &str, v: f64) -> Check {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -151,7 +231,17 @@ impl Config {
             ));
         }
         let mut seen: Vec<&str> = Vec::new();
+        let mut leg_names: Vec<&str> = Vec::new();
         for (li, leg) in self.legs.iter().enumerate() {
+            if leg_names.contains(&leg.name.as_str()) {
+                return Err(ConfigError::invalid(
+                    f,
+                    &format!("legs[{li}].name"),
+                    format!("{:?}", leg.name),
+                    "leg names must be unique",
+                ));
+            }
+            leg_names.push(&leg.name);
             if leg.name.is_empty()
                 || !leg
                     .name
@@ -246,6 +336,19 @@ impl Config {
                 "must be > 0 and divide cycle.period_ns",
             ));
         }
+        let min_s = min_substep_ns(self.joint_count());
+        if s < min_s {
+            return Err(ConfigError::invalid(
+                f,
+                "model.substep_ns",
+                s,
+                &format!(
+                    "must be at least {min_s} ns for {} joints: each emulator integrates its leg \
+                     every sub-step, and their physics must stay within a quarter of the period",
+                    self.joint_count()
+                ),
+            ));
+        }
         // [trajectory]
         in_range(
             f,
@@ -323,20 +426,7 @@ impl Config {
             }
         }
         // [bus]
-        let pfx = &self.bus.service_prefix;
-        if pfx.is_empty()
-            || pfx.len() > 64
-            || !pfx
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-        {
-            return Err(ConfigError::invalid(
-                f,
-                "bus.service_prefix",
-                format!("{pfx:?}"),
-                "must be 1..=64 characters of [A-Za-z0-9_-]",
-            ));
-        }
+        check_service_prefix(f, "bus.service_prefix", &self.bus.service_prefix)?;
         let silence = self.bus.lost_after_silence_ms;
         let period_ms = self.cycle.period_ns as f64 / 1e6;
         if (silence as f64) < period_ms || silence > self.drive.watchdog_ms {
