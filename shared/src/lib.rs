@@ -1,16 +1,18 @@
-//! rtmaster-shared: the one crate both sides of the bus link.
+//! rtmaster-shared: the facade over the crates both sides of the bus link.
 //!
-//! Everything that must agree between the master and the joint emulators lives here once: the
-//! configuration schema and its units, the leg model, trajectories, controllers, process-data types,
-//! service names and the cycle record with its CDR encoding.
+//! Each responsibility is its own crate under `shared/` (see docs/design.md, "Crates and dependency
+//! direction"); this crate re-exports them under the module paths the daemon, the joint emulator and
+//! the tests have always used (`rtmaster_shared::config`, `rtmaster_shared::bus`, ...).
 
-pub mod bus;
-pub mod cdr;
-pub mod config;
-pub mod control;
-pub mod metrics;
-pub mod model;
-pub mod record;
-pub mod rt;
-pub mod trajectory;
-pub mod units;
+pub use rtmaster_config as config;
+pub use rtmaster_config::units;
+pub use rtmaster_control::{control, metrics, model, trajectory};
+pub use rtmaster_log::{cdr, record};
+pub use rtmaster_rt as rt;
+
+/// The bus: what it carries (`rtmaster-protocol`) and the iceoryx2 transport that carries it
+/// (`rtmaster-iceoryx2`).
+pub mod bus {
+    pub use rtmaster_iceoryx2::{ServiceNames, services, shm_access, wait};
+    pub use rtmaster_protocol::*;
+}

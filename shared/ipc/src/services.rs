@@ -4,12 +4,12 @@
 //! through these functions, so sizes, buffers and overflow policy cannot disagree.
 
 use super::shm_access;
-use super::{
-    JointReply, LegFrame, MailboxRequest, MailboxResponse, PhysicsState, StatusReply, StatusRequest,
-};
 use crate::config::MAX_JOINTS;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
+use rtmaster_protocol::{
+    JointReply, LegFrame, MailboxRequest, MailboxResponse, PhysicsState, StatusReply, StatusRequest,
+};
 
 pub type Pubsub<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
 pub type Event = event::PortFactory<ipc::Service>;

@@ -2,7 +2,7 @@
 //! 0x6071 target torque is. The conversion itself lives in `units` (the controller bank quantises with
 //! it); re-exported here so bus users find it next to the payloads, plus the master's checked encoder.
 
-pub use crate::units::{increments_to_torque, torque_to_increments};
+pub use rtmaster_config::units::{increments_to_torque, torque_to_increments};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TorqueError {

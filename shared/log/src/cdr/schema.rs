@@ -5,8 +5,8 @@ pub const ENCODING: &str = "ros2msg";
 pub const MESSAGE_ENCODING: &str = "cdr";
 
 /// The custom definitions, shipped in `msg/` for ROS users to build; embedded so the two can't drift.
-pub const CONTROLLER_STATE_MSG: &str = include_str!("../../../msg/ControllerState.msg");
-pub const CYCLE_TIMING_MSG: &str = include_str!("../../../msg/CycleTiming.msg");
+pub const CONTROLLER_STATE_MSG: &str = include_str!("../../../../msg/ControllerState.msg");
+pub const CYCLE_TIMING_MSG: &str = include_str!("../../../../msg/CycleTiming.msg");
 
 const TIME_MSG: &str = "int32 sec\nuint32 nanosec\n";
 const HEADER_MSG: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";

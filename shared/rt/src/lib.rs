@@ -1,4 +1,4 @@
-//! Real-time setup for the one thread that must meet deadlines, and the report of what is in force.
+//! rtmaster-rt: real-time setup for the one thread that must meet deadlines, and the report of what is in force.
 //!
 //! Both the daemon's RT thread and every joint emulator call [`apply`] with an [`RtRequest`] built from
 //! `[realtime]`. Each step (scheduling policy, CPU pinning, memory locking, stack and heap prefault,
@@ -9,6 +9,8 @@
 //!
 //! Scheduling, affinity and timer slack are per *thread* on Linux; memory locking and the allocator
 //! settings are per *process*. Call [`apply`] on the thread that runs the loop.
+
+use rtmaster_config as config;
 
 mod affinity;
 mod faults;

@@ -1,8 +1,13 @@
-//! Configuration: schema, the embedded default, named scenarios, loading and validation.
+//! rtmaster-config: schema, the embedded default, named scenarios, loading and validation, and the
+//! unit conversions every other crate uses.
+//!
+//! Pure (serde and toml only): it sits at the bottom of the dependency graph, so every crate can
+//! read the same configuration without pulling in anything else.
 
 mod error;
 mod scenario;
 mod schema;
+pub mod units;
 mod validate;
 
 pub use error::ConfigError;
