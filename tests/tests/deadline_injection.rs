@@ -230,7 +230,17 @@ fn launch_stall(test: &str, config: Option<&Path>, at: u64, periods: f64) -> (Ru
         let run = launch(
             test,
             config,
-            &["--duration", "0.8", "--inject-stall", &stall],
+            // TDC: its torque chatter (one encoder count of velocity × M̄/L) is half ST-TDC's, so
+            // which value the drives hold through the stall hardly matters (docs/design.md, "Known
+            // limit"); the bound below is then a test of the timing, not of the law's chatter.
+            &[
+                "--duration",
+                "0.8",
+                "--controller",
+                "tdc",
+                "--inject-stall",
+                &stall,
+            ],
         );
         let k0 = run.run_started();
         let (cycle, skipped, late_ns) =
@@ -360,7 +370,7 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
         .args([
             "sim",
             "--controller",
-            "st-tdc",
+            "tdc",
             "--duration",
             "0.8",
             "--no-log",

@@ -81,15 +81,8 @@ pub fn wall_clock_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// The one CLOCK_MONOTONIC reader (the bus's; a second copy here had drifted in style only).
+pub use rtmaster_shared::bus::wait::monotonic_ns;
 
 impl RunInfo {
     /// Everything the configuration says, with both clocks read now. Callers that keep their own

@@ -88,6 +88,29 @@ pub struct JointBoard {
     pub identity: AtomicU8,
 }
 
+impl JointBoard {
+    /// This cycle's view of the joint, for `status` and the supervisor (atomics only: RT-safe).
+    pub fn publish(
+        &self,
+        t: &super::joints::JointTrack,
+        tx: &rtmaster_shared::bus::TxPdo,
+        consecutive_misses: u16,
+    ) {
+        self.al_state.store(tx.al_state, Relaxed);
+        self.statusword.store(tx.statusword, Relaxed);
+        self.al_status_code.store(tx.al_status_code, Relaxed);
+        self.error_code.store(tx.error_code, Relaxed);
+        self.consecutive_misses.store(consecutive_misses, Relaxed);
+        self.lost.store(t.lost, Relaxed);
+        self.misses_total.store(t.misses_total, Relaxed);
+        self.position_counts
+            .store(tx.position_actual_inc as u32 as u64, Relaxed);
+        if let Some(r) = t.last_reply {
+            self.rejected_frames.store(r.rejects.total(), Relaxed);
+        }
+    }
+}
+
 pub mod phase {
     #[allow(
         dead_code,

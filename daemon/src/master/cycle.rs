@@ -1,8 +1,10 @@
-//! The real-time loop: at t_k read the replies to frame k−1, judge the working counter, run the
-//! controller on the inputs latched at t_k, send frame k per leg, push the cycle record, sleep.
+//! The real-time loop, IgH's `cyclic_task()` shape: wait for t_k, receive the replies to frame
+//! k−1, judge the working counter and each joint's silence, supervise the phase, update the
+//! controller on the samples as latched, send frame k per leg, publish the record. Each step is a
+//! method of [`Master`]; state lives in named structs; the bus is behind [`Transport`].
 //!
 //! Everything is allocated before the first cycle; the loop itself only reads the clock, sleeps,
-//! and exchanges samples and events over iceoryx2.
+//! and exchanges samples and events through the transport and the log queue.
 
 // Joint state lives in parallel fixed-size arrays indexed by bus order; index loops read best here.
 #![allow(clippy::needless_range_loop)]
@@ -12,7 +14,8 @@ use super::board::{Board, identity, phase};
 use super::joints::{JointTrack, Seen, Want};
 use super::ports::Ports;
 use super::sink::LogSink;
-use rtmaster_shared::bus::wait::{self, FdWait};
+use super::transport::Transport;
+use rtmaster_shared::bus::wait;
 use rtmaster_shared::bus::{
     ClockMode, FrameHeader, JointReply, LegFrame, MODE_CYCLIC_SYNC_TORQUE, RxPdo,
     torque_to_increments,
@@ -94,6 +97,101 @@ pub struct RtOutcome {
     pub faults_loop: PageFaults,
 }
 
+/// Where the session is. Quick stop is a phase of its own: the others hold while a joint is out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// INIT with acknowledge to every joint (clears what a previous master left), until this cycle.
+    Init { until: u64 },
+    /// The AL / CiA 402 walk up to "switched on"; identities checked by the supervisor.
+    Startup,
+    /// Torque acts.
+    Control,
+    /// A joint is lost or faulted: the others quick-stop until every joint is ready again.
+    QuickStop,
+    /// SAFE-OP, voltage off, until this cycle; then the loop ends.
+    Shutdown { until: u64 },
+}
+
+/// The clock side of one cycle.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tick {
+    wake_ns: u64,
+    late_ns: i64,
+    sync_time_ns: u64,
+}
+
+/// Every joint's bus-side state, in bus order.
+struct Joints {
+    tracks: [JointTrack; MAX_JOINTS],
+    /// A reply of this session has ever been seen.
+    ever: [bool; MAX_JOINTS],
+    newest: [Option<JointReply>; MAX_JOINTS],
+    wants: [Want; MAX_JOINTS],
+    torque_on: [bool; MAX_JOINTS],
+    in_control: [bool; MAX_JOINTS],
+    identified_once: [bool; MAX_JOINTS],
+    faulted: [bool; MAX_JOINTS],
+    becoming_lost: [bool; MAX_JOINTS],
+}
+
+/// The working counter of this cycle and what it says about the bus.
+#[derive(Debug, Clone, Copy, Default)]
+struct Judgement {
+    answered: u16,
+    rtt_ns: u64,
+    verdict: WkcVerdict,
+}
+
+/// What the loop counts across cycles (the outcome's and the board's figures).
+#[derive(Debug, Default)]
+struct Counters {
+    missed_total: u64,
+    quick_stops: u64,
+    log_drops: u64,
+    /// Cycles in a row in which no joint answered although a frame had been sent.
+    all_silent_cycles: u64,
+}
+
+/// The allocation and page-fault probes, armed once the steady state is reached.
+struct Probes {
+    armed_at: Option<u64>,
+    faults_armed: PageFaults,
+    faults_loop_start: PageFaults,
+}
+
+pub struct Master<'a, T: Transport> {
+    p: &'a RunParams,
+    board: &'a Board,
+    sink: &'a mut dyn LogSink,
+    bus: T,
+    bank: ControllerBank,
+    n: usize,
+    period_ns: u64,
+    lost_after_periods: u64,
+    lockstep: bool,
+    t0_ns: u64,
+    started_ns: u64,
+    sched_offset_ns: u64,
+    k: u64,
+    phase: Phase,
+    /// Bus cycle of control cycle 0.
+    control_start: Option<u64>,
+    control_started_ns: u64,
+    control_k: Option<u64>,
+    last_send_ns: u64,
+    last_sent_cycle: Option<u64>,
+    joints: Joints,
+    samples: [Option<Sample>; MAX_JOINTS],
+    torque: [f64; MAX_JOINTS],
+    frames: [LegFrame; rtmaster_shared::config::MAX_LEGS],
+    record: CycleRecord,
+    judged: Judgement,
+    counters: Counters,
+    inject: Injections,
+    probes: Probes,
+    out: RtOutcome,
+}
+
 fn event(
     cycle: u64,
     scheduled_ns: u64,
@@ -114,7 +212,8 @@ fn event(
     }
 }
 
-/// Why start-up has not finished: every joint not ready, with its states.
+/// Why start-up has not finished: every joint not ready, with its states. Called once, when
+/// start-up has failed (the loop ends; the allocation is outside the steady state).
 fn startup_hint(cfg: &Config, tracks: &[JointTrack], board: &Board) -> String {
     let mut parts = Vec::new();
     for (j, name) in cfg.joint_names().enumerate() {
@@ -140,524 +239,588 @@ fn startup_hint(cfg: &Config, tracks: &[JointTrack], board: &Board) -> String {
 }
 
 pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
-    let cfg = &p.cfg;
-    let mut out = RtOutcome::default();
-    let ports = match Ports::create(cfg) {
+    let ports = match Ports::create(&p.cfg) {
         Ok(ports) => ports,
         Err(e) => {
-            out.error = Some(e);
-            out.end = EndReason::BusSetup;
-            return out;
+            return RtOutcome {
+                error: Some(e),
+                end: EndReason::BusSetup,
+                ..Default::default()
+            };
         }
     };
     board.bus_ready.store(true, Relaxed);
-    let n = cfg.joint_count();
-    let legs = cfg.legs.len();
-    let period = cfg.cycle.period_ns;
-    let total = cfg.cycle_count();
-    // The silence budget in periods (at least one): a joint silent this long is lost.
-    let lost_after_periods = (u64::from(cfg.bus.lost_after_silence_ms) * 1_000_000)
-        .div_ceil(period)
-        .max(1);
-    let res = cfg.drive.torque_resolution_nm;
-    let lockstep = p.clock == ClockMode::Lockstep;
-    let reply_timeout_ns = cfg.bus.lockstep_reply_timeout_ms as u64 * 1_000_000;
-    let mut bank = ControllerBank::new(cfg, p.kind);
-    let mut tracks = [JointTrack::default(); MAX_JOINTS];
-    let mut ever = [false; MAX_JOINTS];
-    let mut newest: [Option<JointReply>; MAX_JOINTS] = [None; MAX_JOINTS];
-    let mut wants = [Want::Init; MAX_JOINTS];
-    let mut torque_on = [false; MAX_JOINTS];
-    let mut in_control = [false; MAX_JOINTS];
-    let mut samples = [None::<Sample>; MAX_JOINTS];
-    let mut identified_once = [false; MAX_JOINTS];
-    let mut faulted = [false; MAX_JOINTS];
-    let mut becoming_lost = [false; MAX_JOINTS];
-    // Cycles in a row in which no joint answered although the master had sent a frame.
-    let mut all_silent_cycles = 0u64;
-    let mut torque = [0.0f64; MAX_JOINTS];
-    let mut frames = [LegFrame::default(); rtmaster_shared::config::MAX_LEGS];
-    let mut record = CycleRecord {
-        joint_count: n as u8,
-        wkc_expected: n as u16,
-        controller: p.kind as u8,
-        ..Default::default()
-    };
-    let mut k0: Option<u64> = None;
-    let mut stop_at: Option<u64> = None;
-    let mut quick_stop = false;
-    let mut quick_stops = 0u64;
-    let mut missed_total = 0u64;
-    let mut last_send_ns = 0u64;
-    let mut last_sent_cycle: Option<u64> = None;
-    let mut armed_at: Option<u64> = None;
-    let mut control_started_ns = 0u64;
-    let mut log_drops = 0u64;
-    let mut stall = p.inject.stall;
-    let mut nan = p.inject.nan;
-    let mut faults_armed = PageFaults::default();
-
-    ports.update_connections();
-    let started_ns = wait::monotonic_ns();
-    let t0 = started_ns + 2 * period;
-    // Realtime records count from the start instant in the log's metadata (t0 is a little later).
-    let sched_offset = t0.saturating_sub(p.start_mono_ns);
-    let scheduled = |k: u64| {
-        if lockstep {
-            k * period
-        } else {
-            sched_offset + k * period
-        }
-    };
-    let faults_loop_start = page_faults();
-    let mut k: u64 = 0;
+    let mut m = Master::new(p, board, sink, ports);
     loop {
-        // ---- wait for t_k
-        let deadline = t0 + k * period;
-        if !lockstep {
+        let tick = m.wait();
+        m.receive(&tick);
+        m.judge(&tick);
+        m.supervise(&tick);
+        m.update(&tick);
+        m.send(&tick);
+        m.publish(&tick);
+        if m.finished() {
+            break;
+        }
+        m.k += 1;
+    }
+    m.finish()
+}
+
+impl<'a, T: Transport> Master<'a, T> {
+    pub fn new(p: &'a RunParams, board: &'a Board, sink: &'a mut dyn LogSink, mut bus: T) -> Self {
+        let cfg = &p.cfg;
+        let n = cfg.joint_count();
+        let period_ns = cfg.cycle.period_ns;
+        bus.update_connections();
+        let started_ns = wait::monotonic_ns();
+        let t0_ns = started_ns + 2 * period_ns;
+        Master {
+            p,
+            board,
+            sink,
+            bus,
+            bank: ControllerBank::new(cfg, p.kind),
+            n,
+            period_ns,
+            // The silence budget in periods (at least one): a joint silent this long is lost.
+            lost_after_periods: (u64::from(cfg.bus.lost_after_silence_ms) * 1_000_000)
+                .div_ceil(period_ns)
+                .max(1),
+            lockstep: p.clock == ClockMode::Lockstep,
+            t0_ns,
+            started_ns,
+            // Realtime records count from the start instant in the log's metadata (t0 is later).
+            sched_offset_ns: t0_ns.saturating_sub(p.start_mono_ns),
+            k: 0,
+            phase: Phase::Init { until: INIT_CYCLES },
+            control_start: None,
+            control_started_ns: 0,
+            control_k: None,
+            last_send_ns: 0,
+            last_sent_cycle: None,
+            joints: Joints {
+                tracks: [JointTrack::default(); MAX_JOINTS],
+                ever: [false; MAX_JOINTS],
+                newest: [None; MAX_JOINTS],
+                wants: [Want::Init; MAX_JOINTS],
+                torque_on: [false; MAX_JOINTS],
+                in_control: [false; MAX_JOINTS],
+                identified_once: [false; MAX_JOINTS],
+                faulted: [false; MAX_JOINTS],
+                becoming_lost: [false; MAX_JOINTS],
+            },
+            samples: [None; MAX_JOINTS],
+            torque: [0.0; MAX_JOINTS],
+            frames: [LegFrame::default(); rtmaster_shared::config::MAX_LEGS],
+            record: CycleRecord {
+                joint_count: n as u8,
+                wkc_expected: n as u16,
+                controller: p.kind as u8,
+                ..Default::default()
+            },
+            judged: Judgement::default(),
+            counters: Counters::default(),
+            inject: p.inject,
+            probes: Probes {
+                armed_at: None,
+                faults_armed: PageFaults::default(),
+                faults_loop_start: page_faults(),
+            },
+            out: RtOutcome::default(),
+        }
+    }
+
+    fn scheduled(&self, k: u64) -> u64 {
+        if self.lockstep {
+            k * self.period_ns
+        } else {
+            self.sched_offset_ns + k * self.period_ns
+        }
+    }
+
+    /// One event into the log queue (never waits; a full queue drops it and the logger counts it).
+    fn emit(&mut self, level: EventLevel, kind: EventKind, joint: u8, value: f64, value2: f64) {
+        let e = event(
+            self.k,
+            self.scheduled(self.k),
+            level,
+            kind,
+            joint,
+            value,
+            value2,
+        );
+        let _ = self.sink.push_event(&e);
+    }
+
+    fn stopping(&self) -> bool {
+        matches!(self.phase, Phase::Shutdown { .. })
+    }
+
+    fn shut_down(&mut self) {
+        if !self.stopping() {
+            self.phase = Phase::Shutdown {
+                until: self.k + SHUTDOWN_CYCLES,
+            };
+            self.board.phase.store(phase::STOPPING, Relaxed);
+        }
+    }
+
+    /// Skip `skipped` deadlines that passed, explicitly, and say so.
+    fn skip(&mut self, skipped: u64, late_ns: u64) {
+        self.k += skipped;
+        self.counters.missed_total += skipped;
+        self.board
+            .missed_deadlines
+            .store(self.counters.missed_total, Relaxed);
+        self.emit(
+            EventLevel::Warn,
+            EventKind::DeadlineMissed,
+            NO_JOINT,
+            skipped as f64,
+            late_ns as f64,
+        );
+    }
+
+    /// Sleep until t_k (absolute), measure the lateness against the grid, skip passed deadlines.
+    fn wait(&mut self) -> Tick {
+        let deadline = self.t0_ns + self.k * self.period_ns;
+        if !self.lockstep {
             wait::sleep_until(deadline);
         }
-        if let Some((at, ns)) = stall
-            && k0.is_some_and(|s| k - s >= at)
-        {
-            stall = None;
-            if lockstep {
-                // Virtual time: the deadlines the stall would pass are skipped outright (the
-                // joints' physics runs through them with the torque held), as `sim --inject-gap`.
-                let skipped = ns / period;
-                k += skipped;
-                missed_total += skipped;
-                board.missed_deadlines.store(missed_total, Relaxed);
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Warn,
-                    EventKind::DeadlineMissed,
-                    NO_JOINT,
-                    skipped as f64,
-                    (skipped * period) as f64,
-                ));
-            } else {
-                // As if the wake-up had come `ns` late (one clock_nanosleep).
-                wait::sleep_until(wait::monotonic_ns() + ns);
+        self.inject_stall();
+        if self.lockstep {
+            Tick {
+                wake_ns: wait::monotonic_ns(),
+                late_ns: 0,
+                sync_time_ns: self.k * self.period_ns,
             }
-        }
-        let (wake, late_ns) = if lockstep {
-            (wait::monotonic_ns(), 0i64)
         } else {
             let mut wake = wait::monotonic_ns();
             let mut late = wake.saturating_sub(deadline);
-            if late >= period {
-                // Overrun: skip the deadlines that passed, explicitly, and say so.
-                let skipped = late / period;
-                k += skipped;
-                missed_total += skipped;
-                board.missed_deadlines.store(missed_total, Relaxed);
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Warn,
-                    EventKind::DeadlineMissed,
-                    NO_JOINT,
-                    skipped as f64,
-                    late as f64,
-                ));
+            if late >= self.period_ns {
+                self.skip(late / self.period_ns, late);
                 wake = wait::monotonic_ns();
-                late = wake.saturating_sub(t0 + k * period);
+                late = wake.saturating_sub(self.t0_ns + self.k * self.period_ns);
             }
-            board.latency.record(late);
-            (wake, late as i64)
-        };
-        let sync_time_ns = if lockstep {
-            k * period
-        } else {
-            t0 + k * period
-        };
-
-        // ---- 1. replies to frame k−1
-        for j in 0..n {
-            newest[j] = None;
+            self.board.latency.record(late);
+            Tick {
+                wake_ns: wake,
+                late_ns: late as i64,
+                sync_time_ns: self.t0_ns + self.k * self.period_ns,
+            }
         }
-        let wait_until = wake + reply_timeout_ns;
-        let mut continue_pacing = false;
+    }
+
+    /// `--inject-stall`: once, at the first control cycle at or after the one given.
+    fn inject_stall(&mut self) {
+        let Some((at, ns)) = self.inject.stall else {
+            return;
+        };
+        if self.control_start.is_none_or(|s| self.k - s < at) {
+            return;
+        }
+        self.inject.stall = None;
+        if self.lockstep {
+            // Virtual time: the deadlines the stall would pass are skipped outright (the joints'
+            // physics runs through them with the torque held), as `sim --inject-gap`.
+            let skipped = ns / self.period_ns;
+            self.skip(skipped, skipped * self.period_ns);
+        } else {
+            // As if the wake-up had come `ns` late (one clock_nanosleep).
+            wait::sleep_until(wait::monotonic_ns() + ns);
+        }
+    }
+
+    /// The replies to frame k−1. Lockstep waits (bounded) until every joint it expects answered.
+    fn receive(&mut self, tick: &Tick) {
+        let n = self.n;
+        let id = self.p.master_id;
+        self.joints.newest[..n].fill(None);
+        self.bus.receive(id, &mut self.joints.newest[..n]);
+        if !self.lockstep || self.k == 0 {
+            return;
+        }
+        let timeout_ns = u64::from(self.p.cfg.bus.lockstep_reply_timeout_ms) * 1_000_000;
+        let wait_until = tick.wake_ns + timeout_ns;
         loop {
-            for j in 0..n {
-                while let Ok(Some(s)) = ports.reply_subs[j].receive() {
-                    let r = *s.payload();
-                    if r.master_id == p.master_id {
-                        newest[j] = Some(r);
-                    }
-                }
-            }
-            if !lockstep || k == 0 {
-                break;
-            }
-            if !(0..n).any(|j| ever[j] && !tracks[j].lost) {
+            let j = &self.joints;
+            if !(0..n).any(|i| j.ever[i] && !j.tracks[i].lost) {
                 // Nobody to wait for (start-up, or every joint lost): pace at the real period
                 // instead of spinning.
-                wait::sleep_until(wake + period);
-                continue_pacing = true;
-                break;
+                wait::sleep_until(tick.wake_ns + self.period_ns);
+                self.bus.receive(id, &mut self.joints.newest[..n]);
+                return;
             }
-            let all_in = (0..n).all(|j| {
-                !ever[j]
-                    || tracks[j].lost
-                    || newest[j].is_some_and(|r| Some(r.tx.cycle) == last_sent_cycle)
+            let all_in = (0..n).all(|i| {
+                !j.ever[i]
+                    || j.tracks[i].lost
+                    || j.newest[i].is_some_and(|r| Some(r.tx.cycle) == self.last_sent_cycle)
             });
-            if all_in {
-                break;
-            }
             let now = wait::monotonic_ns();
-            if now >= wait_until {
-                break;
+            if all_in || now >= wait_until {
+                return;
             }
-            if wait::wait_readable(ports.reply_fd, wait_until - now) == FdWait::Ready {
-                let _ = ports.reply_listener.try_wait(|_| {});
-            }
+            self.bus.wait_for_replies(wait_until - now);
+            self.bus.receive(id, &mut self.joints.newest[..n]);
         }
-        if continue_pacing {
-            for j in 0..n {
-                while let Ok(Some(s)) = ports.reply_subs[j].receive() {
-                    let r = *s.payload();
-                    if r.master_id == p.master_id {
-                        newest[j] = Some(r);
-                    }
-                }
-            }
-        }
-        let mut answered = 0u16;
-        let mut rtt_ns = 0u64;
-        let mut lost_now = 0usize;
-        let mut active = 0usize;
-        for j in 0..n {
-            let was_active = ever[j] && !tracks[j].lost;
-            active += was_active as usize;
-            let seen =
-                tracks[j].observe(newest[j].as_ref(), k, last_sent_cycle, lost_after_periods);
-            becoming_lost[j] = false;
-            let jb = &board.joints[j];
+    }
+
+    /// Working counter, silence and loss, drive faults, bus stalls.
+    fn judge(&mut self, _tick: &Tick) {
+        let mut judged = Judgement::default();
+        let (mut lost_now, mut active) = (0usize, 0usize);
+        for j in 0..self.n {
+            let js = &mut self.joints;
+            active += (js.ever[j] && !js.tracks[j].lost) as usize;
+            let seen = js.tracks[j].observe(
+                js.newest[j].as_ref(),
+                self.k,
+                self.last_sent_cycle,
+                self.lost_after_periods,
+            );
+            js.becoming_lost[j] = false;
+            let jb = &self.board.joints[j];
             match seen {
                 Seen::Answered | Seen::Returned(_) => {
-                    answered += 1;
-                    if let Some(r) = newest[j] {
-                        rtt_ns = rtt_ns.max(r.reply_tx_ns.saturating_sub(last_send_ns));
+                    judged.answered += 1;
+                    if let Some(r) = js.newest[j] {
+                        judged.rtt_ns = judged
+                            .rtt_ns
+                            .max(r.reply_tx_ns.saturating_sub(self.last_send_ns));
                     }
+                    if !js.ever[j] {
+                        jb.seen.store(true, Relaxed);
+                    }
+                    let was_seen = js.ever[j];
+                    js.ever[j] = true;
                     if let Seen::Returned(lost_for) = seen
-                        && ever[j]
+                        && was_seen
                     {
                         jb.recoveries.fetch_add(1, Relaxed);
-                        let _ = sink.push_event(&event(
-                            k,
-                            scheduled(k),
+                        self.emit(
                             EventLevel::Info,
                             EventKind::JointRecovered,
                             j as u8,
                             lost_for as f64,
                             0.0,
-                        ));
+                        );
                     }
-                    if !ever[j] {
-                        jb.seen.store(true, Relaxed);
-                    }
-                    ever[j] = true;
                 }
-                Seen::BecameLost if ever[j] => {
+                Seen::BecameLost if js.ever[j] => {
                     jb.lost_events.fetch_add(1, Relaxed);
                     jb.identity.store(identity::UNKNOWN, Relaxed);
-                    becoming_lost[j] = true;
+                    js.becoming_lost[j] = true;
                     lost_now += 1;
                 }
                 _ => {}
             }
         }
-        // Every joint silent at once while the master ran: the bus or the host stalled, not six
-        // joints failing. Ridden through (torques held) up to the loss budget; reported once.
-        if answered == 0 && active > 0 && last_sent_cycle.is_some() {
-            all_silent_cycles += 1;
-        } else if all_silent_cycles > 0 {
-            if all_silent_cycles >= 2 && lost_now == 0 && answered > 0 {
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Warn,
-                    EventKind::BusStall,
-                    NO_JOINT,
-                    all_silent_cycles as f64,
-                    0.0,
-                ));
+        self.judge_losses(judged.answered, lost_now, active);
+        self.judge_faults();
+        if self.k > 0 && !self.lockstep && judged.answered > 0 {
+            self.board.round_trip.record(judged.rtt_ns);
+        }
+        judged.verdict = WkcVerdict::judge(judged.answered, self.n as u16);
+        match judged.verdict {
+            WkcVerdict::Complete => &self.board.wkc_complete,
+            WkcVerdict::Incomplete => &self.board.wkc_incomplete,
+            WkcVerdict::Zero => &self.board.wkc_zero,
+        }
+        .fetch_add(1, Relaxed);
+        self.judged = judged;
+    }
+
+    /// Every joint silent at once while the master ran: the bus or the host stalled, not six
+    /// joints failing. Ridden through (torques held) up to the loss budget; reported once.
+    fn judge_losses(&mut self, answered: u16, lost_now: usize, active: usize) {
+        let c = &mut self.counters;
+        let mut ridden_through = 0;
+        if answered == 0 && active > 0 && self.last_sent_cycle.is_some() {
+            c.all_silent_cycles += 1;
+        } else if c.all_silent_cycles > 0 {
+            if c.all_silent_cycles >= 2 && lost_now == 0 && answered > 0 {
+                ridden_through = c.all_silent_cycles;
             }
-            all_silent_cycles = 0;
+            c.all_silent_cycles = 0;
+        }
+        if ridden_through > 0 {
+            self.emit(
+                EventLevel::Warn,
+                EventKind::BusStall,
+                NO_JOINT,
+                ridden_through as f64,
+                0.0,
+            );
         }
         let whole_bus_lost = lost_now >= 2 && lost_now == active;
         if whole_bus_lost {
-            quick_stops += k0.is_some() as u64;
-            let _ = sink.push_event(&event(
-                k,
-                scheduled(k),
+            self.counters.quick_stops += self.control_start.is_some() as u64;
+            let silent = self.counters.all_silent_cycles as f64;
+            self.emit(
                 EventLevel::Error,
                 EventKind::BusStall,
                 NO_JOINT,
-                all_silent_cycles as f64,
+                silent,
                 1.0,
-            ));
+            );
+            return;
         }
-        for j in 0..n {
-            if !becoming_lost[j] {
+        for j in 0..self.n {
+            if !self.joints.becoming_lost[j] {
                 continue;
             }
-            if !whole_bus_lost {
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Error,
-                    EventKind::JointLost,
-                    j as u8,
-                    tracks[j].silence_periods(k) as f64 * period as f64 * 1e-6,
-                    0.0,
-                ));
-            }
-            if k0.is_some()
-                && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
-                && !quick_stop
-                && !whole_bus_lost
-            {
-                quick_stop = true;
-                quick_stops += 1;
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Warn,
-                    EventKind::QuickStop,
-                    j as u8,
-                    0.0,
-                    0.0,
-                ));
-            }
+            let silence_ms =
+                self.joints.tracks[j].silence_periods(self.k) as f64 * self.period_ns as f64 * 1e-6;
+            self.emit(
+                EventLevel::Error,
+                EventKind::JointLost,
+                j as u8,
+                silence_ms,
+                0.0,
+            );
+            self.quick_stop_others(j, 0.0);
         }
-        // A fault a drive raised (its watchdog while the master stalled, an AL error) is logged
-        // before anything acknowledges it, and in control it stops the others as a loss does.
-        for j in 0..n {
-            let now_faulted = !tracks[j].lost && tracks[j].faulted();
-            if now_faulted && !faulted[j] {
-                let tx = tracks[j].last.unwrap_or_default();
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
+    }
+
+    /// A fault a drive raised (its watchdog while the master stalled, an AL error) is logged
+    /// before anything acknowledges it, and in control it stops the others as a loss does.
+    fn judge_faults(&mut self) {
+        for j in 0..self.n {
+            let t = &self.joints.tracks[j];
+            let now_faulted = !t.lost && t.faulted();
+            if now_faulted && !self.joints.faulted[j] {
+                let tx = t.last.unwrap_or_default();
+                let (al_code, cia_code) = (f64::from(tx.al_status_code), f64::from(tx.error_code));
+                self.emit(
                     EventLevel::Error,
                     EventKind::DriveFault,
                     j as u8,
-                    f64::from(tx.al_status_code),
-                    f64::from(tx.error_code),
-                ));
-                if k0.is_some()
-                    && stop_at.is_none()
-                    && cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
-                    && !quick_stop
-                {
-                    quick_stop = true;
-                    quick_stops += 1;
-                    let _ = sink.push_event(&event(
-                        k,
-                        scheduled(k),
-                        EventLevel::Warn,
-                        EventKind::QuickStop,
-                        j as u8,
-                        1.0,
-                        0.0,
-                    ));
+                    al_code,
+                    cia_code,
+                );
+                if !self.stopping() {
+                    self.quick_stop_others(j, 1.0);
                 }
             }
-            faulted[j] = now_faulted;
+            self.joints.faulted[j] = now_faulted;
         }
-        if k > 0 && !lockstep && answered > 0 {
-            board.round_trip.record(rtt_ns);
-        }
-        let verdict = WkcVerdict::judge(answered, n as u16);
-        match verdict {
-            WkcVerdict::Complete => &board.wkc_complete,
-            WkcVerdict::Incomplete => &board.wkc_incomplete,
-            WkcVerdict::Zero => &board.wkc_zero,
-        }
-        .fetch_add(1, Relaxed);
+    }
 
-        // ---- 2. decide: start-up walk, control, quick stop, shutdown
+    /// The configured reaction to joint `j` leaving control (`why`: 0 lost, 1 drive fault).
+    fn quick_stop_others(&mut self, j: usize, why: f64) {
+        if self.phase == Phase::Control
+            && self.p.cfg.bus.on_joint_lost == LostJointReaction::QuickStopOthers
+        {
+            self.phase = Phase::QuickStop;
+            self.counters.quick_stops += 1;
+            self.emit(EventLevel::Warn, EventKind::QuickStop, j as u8, why, 0.0);
+        }
+    }
+
+    fn all_ready(&self) -> bool {
+        (0..self.n).all(|j| self.joints.tracks[j].ready())
+    }
+
+    /// The phase machine: what every joint is asked for this cycle, and whether control runs.
+    fn supervise(&mut self, tick: &Tick) {
+        let n = self.n;
         for j in 0..n {
-            let id = &board.joints[j].identity;
-            if tracks[j].al() == Some(rtmaster_shared::bus::AlState::PreOp)
+            let id = &self.board.joints[j].identity;
+            if self.joints.tracks[j].al() == Some(rtmaster_shared::bus::AlState::PreOp)
                 && id.load(Relaxed) == identity::UNKNOWN
             {
                 id.store(identity::REQUESTED, Relaxed);
             }
         }
-        if stop_at.is_none()
-            && (board.stop_requested() || rtmaster_shared::rt::signals::stop_requested())
+        if !self.stopping()
+            && (self.board.stop_requested() || rtmaster_shared::rt::signals::stop_requested())
         {
-            stop_at = Some(k + SHUTDOWN_CYCLES);
-            board.phase.store(phase::STOPPING, Relaxed);
+            self.shut_down();
         }
-        let stopping = stop_at.is_some();
-        let mut control_k: Option<u64> = None;
-        if stopping {
-            wants[..n].fill(Want::Shutdown);
-        } else if let Some(start) = k0 {
-            let kc = k - start;
-            if quick_stop && (0..n).all(|j| tracks[j].ready()) {
-                quick_stop = false;
+        if self.phase == Phase::QuickStop && self.all_ready() {
+            self.phase = Phase::Control;
+        }
+        self.control_k = None;
+        match self.phase {
+            Phase::Shutdown { .. } => self.joints.wants[..n].fill(Want::Shutdown),
+            Phase::Init { until } if self.k < until => self.joints.wants[..n].fill(Want::Init),
+            Phase::Init { .. } | Phase::Startup => self.startup(tick),
+            Phase::Control => {
+                self.joints.wants[..n].fill(Want::Go);
+                self.control_k = self.control_start.map(|s| self.k - s);
             }
-            for j in 0..n {
-                wants[j] = if !quick_stop {
-                    Want::Go
-                } else if tracks[j].lost || !tracks[j].ready() {
-                    Want::Ready
-                } else {
-                    Want::QuickStop
-                };
+            Phase::QuickStop => {
+                for j in 0..n {
+                    let t = &self.joints.tracks[j];
+                    self.joints.wants[j] = if t.lost || !t.ready() {
+                        Want::Ready
+                    } else {
+                        Want::QuickStop
+                    };
+                }
+                self.control_k = self.control_start.map(|s| self.k - s);
             }
-            control_k = Some(kc);
-        } else if k < INIT_CYCLES {
-            wants[..n].fill(Want::Init);
-        } else if (0..n).all(|j| tracks[j].ready()) {
-            k0 = Some(k);
-            board.control_start.store(k + 1, Relaxed);
-            control_started_ns = wake;
-            board.phase.store(phase::RUNNING, Relaxed);
-            let _ = sink.push_event(&event(
-                k,
-                scheduled(k),
+        }
+    }
+
+    /// The start-up walk: everyone to "switched on"; control begins when every joint is ready.
+    fn startup(&mut self, tick: &Tick) {
+        let n = self.n;
+        self.phase = Phase::Startup;
+        if self.all_ready() {
+            self.control_start = Some(self.k);
+            self.board.control_start.store(self.k + 1, Relaxed);
+            self.control_started_ns = tick.wake_ns;
+            self.board.phase.store(phase::RUNNING, Relaxed);
+            let period = self.period_ns as f64;
+            self.emit(
                 EventLevel::Info,
                 EventKind::RunStarted,
                 NO_JOINT,
-                period as f64,
+                period,
                 0.0,
-            ));
-            wants[..n].fill(Want::Go);
-            control_k = Some(0);
-        } else {
-            wants[..n].fill(Want::Ready);
-            let mismatch =
-                (0..n).any(|j| board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
-            if mismatch || wake - started_ns > STARTUP_TIMEOUT_NS {
-                out.end = EndReason::StartupFailed;
-                if !mismatch {
-                    out.error = Some(format!(
-                        "start-up timed out: {}",
-                        startup_hint(cfg, &tracks, board)
-                    ));
-                }
-                stop_at = Some(k + SHUTDOWN_CYCLES);
-                board.phase.store(phase::STOPPING, Relaxed);
-                wants[..n].fill(Want::Shutdown);
+            );
+            self.phase = Phase::Control;
+            self.joints.wants[..n].fill(Want::Go);
+            self.control_k = Some(0);
+            return;
+        }
+        self.joints.wants[..n].fill(Want::Ready);
+        let mismatch =
+            (0..n).any(|j| self.board.joints[j].identity.load(Relaxed) == identity::MISMATCH);
+        if mismatch || tick.wake_ns - self.started_ns > STARTUP_TIMEOUT_NS {
+            self.out.end = EndReason::StartupFailed;
+            if !mismatch {
+                let hint = startup_hint(&self.p.cfg, &self.joints.tracks, self.board);
+                self.out.error = Some(format!("start-up timed out: {hint}"));
+            }
+            self.shut_down();
+            self.joints.wants[..n].fill(Want::Shutdown);
+        }
+    }
+
+    /// The controller on the samples as latched; the output gate; the end of the trajectory.
+    fn update(&mut self, tick: &Tick) {
+        let n = self.n;
+        let Some(kc) = self.control_k else {
+            self.torque[..n].fill(0.0);
+            self.joints.in_control[..n].fill(false);
+            return;
+        };
+        let start = self.control_start.unwrap_or(self.k);
+        for j in 0..n {
+            let js = &mut self.joints;
+            // The reply to frame c latched its inputs at t_{c+1}.
+            self.samples[j] = js.tracks[j].last.map(|tx| Sample {
+                counts: tx.position_actual_inc,
+                latch_k: (tx.cycle + 1).saturating_sub(start),
+            });
+            js.torque_on[j] = js.wants[j] == Want::Go && js.tracks[j].ready();
+            if js.torque_on[j]
+                && !js.in_control[j]
+                && kc > 0
+                && let Some(sample) = self.samples[j]
+            {
+                self.bank.reenter(j, sample);
             }
         }
-
-        // ---- controller on the inputs latched at t_k
-        if let Some(kc) = control_k {
-            let start = k0.unwrap_or(k);
-            for j in 0..n {
-                // The reply to frame c latched its inputs at t_{c+1}.
-                samples[j] = tracks[j].last.map(|tx| Sample {
-                    counts: tx.position_actual_inc,
-                    latch_k: (tx.cycle + 1).saturating_sub(start),
-                });
-                torque_on[j] = wants[j] == Want::Go && tracks[j].ready();
-                if torque_on[j]
-                    && !in_control[j]
-                    && kc > 0
-                    && let Some(sample) = samples[j]
-                {
-                    bank.reenter(j, sample);
-                }
-            }
-            let mut fault = bank
-                .step_latched(kc, &samples[..n], &mut torque[..n], &mut record.joints[..n])
-                .err();
-            if let Some((at, j)) = nan
-                && kc >= at
-            {
-                nan = None;
-                if j < n {
-                    torque[j] = f64::NAN;
-                    record.joints[j].torque_cmd_nm = f64::NAN;
-                }
-            }
-            // The last gate before the bus: a non-finite torque never leaves the master (an `as`
-            // cast would silently turn NaN into 0 increments).
-            if fault.is_none()
-                && let Some(j) = (0..n).find(|&j| !torque[j].is_finite())
-            {
-                fault = Some(ControllerFault {
-                    joint: j,
-                    value: torque[j],
-                    what: "torque_nm",
-                });
-            }
-            if let Some(f) = fault {
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Error,
-                    EventKind::ControllerFault,
-                    f.joint as u8,
-                    f.value,
-                    0.0,
-                ));
-                out.error = Some(format!("controller fault: {f}"));
-                out.end = EndReason::ControllerFault;
-                stop_at = Some(k + SHUTDOWN_CYCLES);
-                board.phase.store(phase::STOPPING, Relaxed);
-                wants[..n].fill(Want::Shutdown);
-                torque_on[..n].fill(false);
-            }
-            for j in 0..n {
-                if !torque_on[j] {
-                    torque[j] = 0.0;
-                    bank.set_applied(j, 0.0);
-                }
-                in_control[j] = torque_on[j];
-            }
-            board.control_cycle.store(kc, Relaxed);
-            if kc >= WARMUP_CYCLES && armed_at.is_none() {
-                // Once per run, not per cycle: the fault counters' baseline for the steady state.
-                faults_armed = page_faults();
-                board
-                    .rt_faults_base_minor
-                    .store(faults_armed.minor, Relaxed);
-                board
-                    .rt_faults_base_major
-                    .store(faults_armed.major, Relaxed);
-                board.rt_faults_armed.store(true, Relaxed);
-                alloc_probe::arm();
-                armed_at = Some(k);
-            }
-            if kc + 1 >= total && stop_at.is_none() {
-                out.completed = true;
-                out.end = EndReason::Completed;
-                out.control_cycles = kc + 1;
-                out.control_wall_ns = wake - control_started_ns;
-                stop_at = Some(k + SHUTDOWN_CYCLES);
-                board.phase.store(phase::STOPPING, Relaxed);
-                let _ = sink.push_event(&event(
-                    k,
-                    scheduled(k),
-                    EventLevel::Info,
-                    EventKind::RunFinished,
-                    NO_JOINT,
-                    (kc + 1) as f64,
-                    0.0,
-                ));
-            }
-        } else {
-            torque[..n].fill(0.0);
-            in_control[..n].fill(false);
+        let mut fault = self
+            .bank
+            .step_latched(
+                kc,
+                &self.samples[..n],
+                &mut self.torque[..n],
+                &mut self.record.joints[..n],
+            )
+            .err();
+        self.inject_nan(kc);
+        // The last gate before the bus: a non-finite torque never leaves the master (an `as`
+        // cast would silently turn NaN into 0 increments).
+        if fault.is_none()
+            && let Some(j) = (0..n).find(|&j| !self.torque[j].is_finite())
+        {
+            fault = Some(ControllerFault {
+                joint: j,
+                value: self.torque[j],
+                what: "torque_nm",
+            });
         }
+        if let Some(f) = fault {
+            self.emit(
+                EventLevel::Error,
+                EventKind::ControllerFault,
+                f.joint as u8,
+                f.value,
+                0.0,
+            );
+            self.out.error = Some(format!("controller fault: {f}"));
+            self.out.end = EndReason::ControllerFault;
+            self.shut_down();
+            self.joints.wants[..n].fill(Want::Shutdown);
+            self.joints.torque_on[..n].fill(false);
+        }
+        for j in 0..n {
+            if !self.joints.torque_on[j] {
+                self.torque[j] = 0.0;
+                self.bank.set_applied(j, 0.0);
+            }
+            self.joints.in_control[j] = self.joints.torque_on[j];
+        }
+        self.board.control_cycle.store(kc, Relaxed);
+        if kc >= WARMUP_CYCLES && self.probes.armed_at.is_none() {
+            self.arm_probes();
+        }
+        if kc + 1 >= self.p.cfg.cycle_count() && !self.stopping() {
+            self.out.completed = true;
+            self.out.end = EndReason::Completed;
+            self.out.control_cycles = kc + 1;
+            self.out.control_wall_ns = tick.wake_ns - self.control_started_ns;
+            self.shut_down();
+            self.emit(
+                EventLevel::Info,
+                EventKind::RunFinished,
+                NO_JOINT,
+                (kc + 1) as f64,
+                0.0,
+            );
+        }
+    }
 
-        // ---- 3. send frame k per leg, wake the joints
+    /// `--inject-nan`: once, at the first control cycle at or after the one given.
+    fn inject_nan(&mut self, kc: u64) {
+        if let Some((at, j)) = self.inject.nan
+            && kc >= at
+        {
+            self.inject.nan = None;
+            if j < self.n {
+                self.torque[j] = f64::NAN;
+                self.record.joints[j].torque_cmd_nm = f64::NAN;
+            }
+        }
+    }
+
+    /// Once per run, not per cycle: the fault counters' baseline for the steady state.
+    fn arm_probes(&mut self) {
+        let f = page_faults();
+        self.probes.faults_armed = f;
+        self.board.rt_faults_base_minor.store(f.minor, Relaxed);
+        self.board.rt_faults_base_major.store(f.major, Relaxed);
+        self.board.rt_faults_armed.store(true, Relaxed);
+        alloc_probe::arm();
+        self.probes.armed_at = Some(self.k);
+    }
+
+    /// Frame k per leg: each joint's controlword, AL request and torque.
+    fn send(&mut self, tick: &Tick) {
+        let n = self.n;
+        let res = self.p.cfg.drive.torque_resolution_nm;
         let header = FrameHeader {
-            master_id: p.master_id,
-            cycle: k,
-            sync_time_ns,
-            period_ns: period,
-            clock: p.clock as u8,
+            master_id: self.p.master_id,
+            cycle: self.k,
+            sync_time_ns: tick.sync_time_ns,
+            period_ns: self.period_ns,
+            clock: self.p.clock as u8,
             leg_index: 0,
             _pad: [0; 6],
         };
@@ -667,56 +830,68 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         // own at PRE-OP.
         let mut any_mismatch = false;
         for j in 0..n {
-            let id = board.joints[j].identity.load(Relaxed);
+            let id = self.board.joints[j].identity.load(Relaxed);
             any_mismatch |= id == identity::MISMATCH;
-            identified_once[j] |= id == identity::OK;
+            self.joints.identified_once[j] |= id == identity::OK;
         }
-        let may_enter_op =
-            !any_mismatch && (k0.is_some() || identified_once[..n].iter().all(|&b| b));
-        for leg in 0..legs {
-            let f = &mut frames[leg];
+        let may_enter_op = !any_mismatch
+            && (self.control_start.is_some()
+                || self.joints.identified_once[..n].iter().all(|&b| b));
+        for leg in 0..self.p.cfg.legs.len() {
+            let f = &mut self.frames[leg];
             f.header = FrameHeader {
                 leg_index: leg as u8,
                 ..header
             };
             for s in 0..JOINTS_PER_LEG {
                 let j = leg * JOINTS_PER_LEG + s;
-                let id = board.joints[j].identity.load(Relaxed);
-                let (controlword, al) = tracks[j].command(wants[j], id, may_enter_op);
+                let id = self.board.joints[j].identity.load(Relaxed);
+                let js = &mut self.joints;
+                let (controlword, al) = js.tracks[j].command(js.wants[j], id, may_enter_op);
                 f.joints[s] = RxPdo {
-                    cycle: k,
-                    sync_time_ns,
+                    cycle: self.k,
+                    sync_time_ns: tick.sync_time_ns,
                     controlword,
                     modes_of_operation: MODE_CYCLIC_SYNC_TORQUE,
                     requested_al_state: al,
-                    target_torque_inc: if torque_on[j] {
-                        torque_to_increments(torque[j], res)
+                    target_torque_inc: if js.torque_on[j] {
+                        torque_to_increments(self.torque[j], res)
                     } else {
                         0
                     },
                 };
             }
-            ports.send_frame(leg, f);
+            self.bus.send(leg, f);
         }
-        last_send_ns = wait::monotonic_ns();
-        last_sent_cycle = Some(k);
-        let compute_ns = last_send_ns.saturating_sub(wake);
-        board.compute.record(compute_ns);
+        self.last_send_ns = wait::monotonic_ns();
+        self.last_sent_cycle = Some(self.k);
+        self.board
+            .compute
+            .record(self.last_send_ns.saturating_sub(tick.wake_ns));
+    }
 
-        // ---- 4. record (never waits)
-        record.cycle = k;
-        record.scheduled_ns = scheduled(k);
-        record.wake_latency_ns = late_ns;
-        record.compute_ns = compute_ns.min(u32::MAX as u64) as u32;
-        record.round_trip_ns = rtt_ns.min(u32::MAX as u64) as u32;
-        record.missed_deadlines_total = missed_total;
-        record.log_drops_total = log_drops;
-        record.wkc_answered = answered;
-        record.wkc_verdict = verdict as u8;
-        for j in 0..n {
-            let t = &tracks[j];
-            let d = &mut record.joints[j];
-            if control_k.is_none() {
+    /// The cycle record into the log queue (never waits) and the figures onto the board.
+    fn publish(&mut self, tick: &Tick) {
+        let res = self.p.cfg.drive.torque_resolution_nm;
+        let compute_ns = self.last_send_ns.saturating_sub(tick.wake_ns);
+        let r = &mut self.record;
+        r.cycle = self.k;
+        r.scheduled_ns = if self.lockstep {
+            self.k * self.period_ns
+        } else {
+            self.sched_offset_ns + self.k * self.period_ns
+        };
+        r.wake_latency_ns = tick.late_ns;
+        r.compute_ns = compute_ns.min(u32::MAX as u64) as u32;
+        r.round_trip_ns = self.judged.rtt_ns.min(u32::MAX as u64) as u32;
+        r.missed_deadlines_total = self.counters.missed_total;
+        r.log_drops_total = self.counters.log_drops;
+        r.wkc_answered = self.judged.answered;
+        r.wkc_verdict = self.judged.verdict as u8;
+        for j in 0..self.n {
+            let t = &self.joints.tracks[j];
+            let d = &mut r.joints[j];
+            if self.control_k.is_none() {
                 *d = Default::default();
             }
             let tx = t.last.unwrap_or_default();
@@ -728,43 +903,33 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
             d.al_state = tx.al_state;
             d.reply_ok = (t.consecutive_misses == 0) as u8;
             d.consecutive_misses = t.consecutive_misses.min(u16::MAX as u32) as u16;
-            let jb = &board.joints[j];
-            jb.al_state.store(tx.al_state, Relaxed);
-            jb.statusword.store(tx.statusword, Relaxed);
-            jb.al_status_code.store(tx.al_status_code, Relaxed);
-            jb.error_code.store(tx.error_code, Relaxed);
-            jb.consecutive_misses.store(d.consecutive_misses, Relaxed);
-            jb.lost.store(t.lost, Relaxed);
-            jb.misses_total.store(t.misses_total, Relaxed);
-            jb.position_counts
-                .store(tx.position_actual_inc as u32 as u64, Relaxed);
-            if let Some(r) = t.last_reply {
-                jb.rejected_frames.store(r.rejects.total(), Relaxed);
-            }
+            self.board.joints[j].publish(t, &tx, d.consecutive_misses);
         }
-        if !sink.push_cycle(&record) {
-            log_drops += 1;
-            board.log_drops.store(log_drops, Relaxed);
+        if !self.sink.push_cycle(r) {
+            self.counters.log_drops += 1;
+            self.board.log_drops.store(self.counters.log_drops, Relaxed);
         }
-        board.cycle.store(k, Relaxed);
-        board.heartbeat.beat(k);
+        self.board.cycle.store(self.k, Relaxed);
+        self.board.heartbeat.beat(self.k);
+    }
 
-        if stop_at.is_some_and(|s| k >= s) {
-            break;
+    fn finished(&self) -> bool {
+        matches!(self.phase, Phase::Shutdown { until } if self.k >= until)
+    }
+
+    fn finish(mut self) -> RtOutcome {
+        if let Some(a) = self.probes.armed_at {
+            self.out.alloc = alloc_probe::disarm();
+            self.out.armed_cycles = self.k - a;
         }
-        k += 1;
+        let faults_end = page_faults();
+        self.out.faults_loop = faults_end - self.probes.faults_loop_start;
+        if self.probes.armed_at.is_some() {
+            self.out.faults_steady = faults_end - self.probes.faults_armed;
+        }
+        self.out.interruptions = self.counters.quick_stops;
+        self.out.cycles = self.k + 1;
+        self.out.wall_ns = wait::monotonic_ns() - self.started_ns;
+        self.out
     }
-    if let Some(a) = armed_at {
-        out.alloc = alloc_probe::disarm();
-        out.armed_cycles = k - a;
-    }
-    let faults_end = page_faults();
-    out.faults_loop = faults_end - faults_loop_start;
-    if armed_at.is_some() {
-        out.faults_steady = faults_end - faults_armed;
-    }
-    out.interruptions = quick_stops;
-    out.cycles = k + 1;
-    out.wall_ns = wait::monotonic_ns() - started_ns;
-    out
 }

@@ -9,6 +9,7 @@ pub mod client;
 mod cycle;
 mod joints;
 mod ports;
+mod transport;
 
 mod sink;
 mod supervisor;
@@ -534,24 +535,12 @@ fn master_id() -> u64 {
     (t.rotate_left(17) ^ pid.wrapping_mul(0x9E37_79B9_7F4A_7C15)) | 1
 }
 
-/// `run-YYYYMMDD-HHMMSS-<pid>` in UTC: sortable, and unique per process.
+/// `run-YYYYMMDD-HHMMSS-<pid>` in UTC: sortable, and unique per process (the logger's one session
+/// name, plus the pid).
 fn session_name() -> String {
-    let secs = crate::logger::wall_clock_ns() / 1_000_000_000;
-    // SAFETY: gmtime_r writes one tm we own.
-    let tm = unsafe {
-        let t = secs as libc::time_t;
-        let mut tm: libc::tm = std::mem::zeroed();
-        libc::gmtime_r(&t, &mut tm);
-        tm
-    };
     format!(
-        "run-{:04}{:02}{:02}-{:02}{:02}{:02}-{}",
-        tm.tm_year + 1900,
-        tm.tm_mon + 1,
-        tm.tm_mday,
-        tm.tm_hour,
-        tm.tm_min,
-        tm.tm_sec,
+        "{}-{}",
+        crate::logger::session_name("run"),
         std::process::id()
     )
 }
