@@ -132,8 +132,17 @@ impl McapFile {
         config_toml: &str,
         file_index: usize,
     ) -> Result<McapFile, String> {
-        let file = super::files::create_new(&path, super::files::FILE_MODE)
-            .map_err(|e| err(&path, "create", e))?;
+        let file = super::files::create_new(&path, super::files::FILE_MODE).map_err(|e| {
+            if e.kind() == io::ErrorKind::AlreadyExists {
+                format!(
+                    "{}: exists: a log is never overwritten (another run of the same session \
+                     name, started in the same second?)",
+                    path.display()
+                )
+            } else {
+                err(&path, "create", e)
+            }
+        })?;
         // A file that could not be set up (a full disk) is removed: a refused start leaves no
         // 0-byte log behind.
         Self::set_up(
