@@ -493,6 +493,10 @@ impl<'f> Reader<'f> {
             Held::Chunk
         } else {
             parse_record(opcode, &self.body)?;
+            // A footer ends the read: one anywhere but just before the closing magic is damage.
+            if opcode == OP_FOOTER && next + MAGIC.len() as u64 != self.len {
+                return Err("a footer that is not at the end of the file".into());
+            }
             let proves_itself = match opcode {
                 OP_ATTACHMENT => {
                     u32::from_le_bytes(self.body[len as usize - 4..].try_into().unwrap()) != 0
