@@ -49,7 +49,8 @@ for i in range(1, runs + 1):
         lock = table((out / f"lockstep-{c}.txt").read_text())
         rt = table(text)
         if not rt:
-            print(f"| {i} | {c} | no table | | | | | {rc} |")
+            err = (out / f"rt-{c}-{i}.err").read_text().strip().splitlines()
+            print(f"| {i} | {c} | no table: {err[-1] if err else '?'} | | | | | {rc} |")
             continue
         cells = " ".join(f"{rt[j]:.2f} (×{rt[j]/lock[j]:.2f})" for j in lock)
         worst = max(rt[j] / lock[j] for j in lock)
