@@ -12,7 +12,7 @@ const OPERATION_ENABLED: &str = "4";
 const LOST_AFTER: u64 = 50;
 
 fn daemon(prefix: &str, seconds: &str, config: Option<&std::path::Path>) -> Watched {
-    let mut cmd = Command::new(rtmaster_bin());
+    let mut cmd = rtmaster();
     cmd.args([
         "run",
         "--duration",
