@@ -5,6 +5,7 @@ use rtmaster_shared::config::{Config, ControllerKind, ScenarioName, SlidingUnit}
 use serde_json::{Value, json};
 use std::fmt::Write as _;
 use std::io::IsTerminal as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Paper Table 1: RMS tracking error, 10⁻³ deg, t = 0.5–24 s and (0–0.5 s), joints 1–3.
@@ -148,35 +149,48 @@ struct Progress {
     total: usize,
     part: String,
     terminal: bool,
+    out: Box<dyn std::io::Write>,
 }
 
 impl Progress {
     fn new(total: usize) -> Progress {
+        let terminal = std::io::stderr().is_terminal();
+        Progress::to(Box::new(std::io::stderr()), terminal, total)
+    }
+
+    fn to(out: Box<dyn std::io::Write>, terminal: bool, total: usize) -> Progress {
         Progress {
             done: 0,
             total,
             part: String::new(),
-            terminal: std::io::stderr().is_terminal(),
+            terminal,
+            out,
         }
     }
 
     /// Announce the run about to start: `part` (e.g. "scenario paper, 24 s"), `run` within it.
     fn step(&mut self, part: &str, run: &str) {
         self.done += 1;
+        // Progress is a courtesy: a closed stderr must not stop the study.
         if self.terminal {
             let line = format!("sim --report [{}/{}] {part}: {run}", self.done, self.total);
             // Cut to the width of an 80-column terminal: a wrapped line would not update in place.
             let line: String = line.chars().take(79).collect();
-            eprint!("\r\x1b[K{line}");
+            let _ = write!(self.out, "\r\x1b[K{line}");
+            let _ = self.out.flush();
         } else if part != self.part {
-            eprintln!("sim --report [{}/{}] {part}", self.done, self.total);
+            let _ = writeln!(
+                self.out,
+                "sim --report [{}/{}] {part}",
+                self.done, self.total
+            );
         }
         self.part = part.to_string();
     }
 
-    fn finish(&self) {
+    fn finish(&mut self) {
         if self.terminal {
-            eprintln!();
+            let _ = writeln!(self.out);
         }
     }
 }

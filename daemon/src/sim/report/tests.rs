@@ -49,3 +49,54 @@ fn report_figures_are_written_and_show_traces_beside_their_legends() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A `Write` the test can read back after `Progress` owns it.
+#[derive(Clone, Default)]
+struct Shared(std::rc::Rc<std::cell::RefCell<Vec<u8>>>);
+
+impl std::io::Write for Shared {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn progress_is_one_line_per_part_when_piped_and_in_place_on_a_terminal() {
+    let buf = Shared::default();
+    let mut p = Progress::to(Box::new(buf.clone()), false, 4);
+    p.step("scenario paper, 24 s", "TDC");
+    p.step("scenario paper, 24 s", "ST-TDC");
+    p.step("transport delay, 24 s", "0 µs, TDC");
+    p.step("figures", "both controllers");
+    p.finish();
+    let text = String::from_utf8(buf.0.borrow().clone()).unwrap();
+    assert_eq!(
+        text,
+        "sim --report [1/4] scenario paper, 24 s\n\
+         sim --report [3/4] transport delay, 24 s\n\
+         sim --report [4/4] figures\n"
+    );
+
+    let buf = Shared::default();
+    let mut p = Progress::to(Box::new(buf.clone()), true, 39);
+    p.step(
+        "scenario upright, 90 s",
+        &"ST-TDC, s in deg/s, 5 Hz filter, default gain ceiling".repeat(2),
+    );
+    p.finish();
+    let text = String::from_utf8(buf.0.borrow().clone()).unwrap();
+    let line = text
+        .strip_prefix("\r\x1b[K")
+        .unwrap()
+        .strip_suffix('\n')
+        .unwrap();
+    assert!(
+        line.starts_with("sim --report [1/39] scenario upright, 90 s: ST-TDC"),
+        "{line}"
+    );
+    assert_eq!(line.chars().count(), 79, "cut to fit 80 columns");
+}
