@@ -106,6 +106,7 @@ pub fn scan(
     let mut info = LogInfo::default();
     for file in read::log_files(path)? {
         let mut channels: HashMap<u16, String> = HashMap::new();
+        let mut unknown_channel = 0u64;
         let report = read::read_file(&file, |item| match item {
             Item::Channel { id, topic, .. } => {
                 channels.insert(id, topic);
@@ -126,8 +127,9 @@ pub fn scan(
             }
             Item::Message { header, data } => {
                 let Some(t) = channels.get(&header.channel_id) else {
-                    info.decode_errors
-                        .push(format!("message on unknown channel {}", header.channel_id));
+                    // Every message of a channel whose definition was in a damaged stretch
+                    // would repeat this: counted, listed once per file.
+                    unknown_channel += 1;
                     return;
                 };
                 *info.topic_counts.entry(t.clone()).or_default() += 1;
@@ -144,6 +146,13 @@ pub fn scan(
             }
             _ => {}
         })?;
+        if unknown_channel > 0 {
+            info.decode_errors.push(format!(
+                "{}: {unknown_channel} messages on channels never defined (their definition was \
+                 lost with a damaged stretch)",
+                file.display()
+            ));
+        }
         info.files.push(report);
     }
     Ok(info)

@@ -120,7 +120,7 @@ impl Loss {
     pub fn describe(&self) -> String {
         let (a, b) = self.bytes;
         let cycles = match self.cycles() {
-            None => "no cycle missing".to_string(),
+            None => "no message skipped".to_string(),
             Some((Some(x), Some(y))) => format!("cycles {x}..={y}"),
             Some((Some(x), None)) => format!("cycles from {x} on"),
             Some((None, Some(y))) => format!("cycles up to {y}"),
