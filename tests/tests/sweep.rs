@@ -228,3 +228,49 @@ print(json.dumps(out))
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_study_writes_its_page_and_every_figure_it_links() {
+    let dir = temp_dir("sweep-study");
+    run_ok(
+        Command::new(rtmaster_bin())
+            .args([
+                "sweep",
+                "--study",
+                "--study-points",
+                "2",
+                "--duration",
+                "1",
+                "--out",
+            ])
+            .arg(&dir),
+    );
+    let md = std::fs::read_to_string(dir.join("robustness.md")).unwrap();
+    for heading in [
+        "## Torque delay × gravity",
+        "## Gain ceiling × duration",
+        "## Inertia mismatch × λ",
+        "## Friction × encoder resolution",
+        "## Speed",
+    ] {
+        assert!(md.contains(heading), "{heading} missing");
+    }
+    // Every figure the page links exists, and there is one of each kind per map.
+    let links: Vec<&str> = md
+        .split("](")
+        .skip(1)
+        .filter_map(|s| s.split(')').next())
+        .filter(|l| l.ends_with(".png"))
+        .collect();
+    assert_eq!(
+        links.iter().filter(|l| l.ends_with("/ratio.png")).count(),
+        4,
+        "{links:?}"
+    );
+    for l in &links {
+        assert!(dir.join(l).is_file(), "{l} linked but not written");
+    }
+    // The generated key reference lists the pseudo-keys and a configuration key.
+    assert!(md.contains("| `sim.torque_delay_us` |") && md.contains("`controller.lambda_per_s`"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -54,8 +54,14 @@ pub const DIVERGED: RGBColor = RGBColor(120, 120, 120);
 
 /// The unit a key's name carries (`_us` → µs, …), for axis labels.
 pub fn unit(key: &str, scale: bool) -> &'static str {
-    if scale || key.ends_with("_scale") {
+    if scale {
         return "× base";
+    }
+    if key == "scenario.gravity_scale" {
+        return "× robot.gravity_mps2";
+    }
+    if key.ends_with("_scale") {
+        return "× nominal";
     }
     const SUFFIXES: [(&str, &str); 16] = [
         ("_nms_per_rad", "N·m·s/rad"),
@@ -101,10 +107,13 @@ pub fn short(v: f64) -> String {
         format!("{v:.1e}")
     } else if a >= 100.0 {
         format!("{v:.0}")
-    } else if a >= 10.0 {
-        format!("{v:.1}")
     } else {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        let digits = if a >= 10.0 { 1 } else { 3 };
+        let s = format!("{v:.digits$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
     }
 }

@@ -36,6 +36,29 @@ pub fn zero_contour(field: &[Vec<f64>]) -> Vec<((f64, f64), (f64, f64))> {
     out
 }
 
+/// The cell edges between neighbours of opposite sign (a boundary drawn exactly where the grid
+/// changes, for yes/no fields such as "diverged").
+pub fn sign_edges(field: &[Vec<f64>]) -> Vec<((f64, f64), (f64, f64))> {
+    let mut out = Vec::new();
+    let differ = |a: f64, b: f64| a.is_finite() && b.is_finite() && (a > 0.0) != (b > 0.0);
+    for (iy, row) in field.iter().enumerate() {
+        for (ix, &v) in row.iter().enumerate() {
+            let (x, y) = (ix as f64, iy as f64);
+            if row.get(ix + 1).is_some_and(|&r| differ(v, r)) {
+                out.push(((x + 0.5, y - 0.5), (x + 0.5, y + 0.5)));
+            }
+            if field
+                .get(iy + 1)
+                .and_then(|up| up.get(ix))
+                .is_some_and(|&u| differ(v, u))
+            {
+                out.push(((x - 0.5, y + 0.5), (x + 0.5, y + 0.5)));
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -47,6 +70,18 @@ mod tests {
         assert_eq!(segs.len(), 1);
         let ((x0, _), (x1, _)) = segs[0];
         assert_eq!((x0, x1), (0.5, 0.5));
+    }
+
+    #[test]
+    fn sign_edges_follow_the_cells() {
+        // Diverged (−1) in the top-right cell only: its left and bottom edges.
+        let field = vec![vec![1.0, 1.0], vec![1.0, -1.0]];
+        let mut segs = sign_edges(&field);
+        segs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert_eq!(
+            segs,
+            vec![((0.5, 0.5), (1.5, 0.5)), ((0.5, 0.5), (0.5, 1.5))]
+        );
     }
 
     #[test]

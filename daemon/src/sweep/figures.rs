@@ -209,6 +209,7 @@ fn heat_maps(s: &Sweep, joints: &[String], dir: &Path) -> Result<Vec<PathBuf>, S
                 caption: name.clone(),
                 values: grid_of(s, |c| rms(s, c, k, j)),
                 contour: None,
+                staircase: false,
             })
             .collect();
         let path = dir.join(format!("rms_{}.png", k.as_str()));
@@ -258,6 +259,8 @@ fn ratio_map(
         Some(rms(s, c, ControllerKind::Tdc, j)? / rms(s, c, ControllerKind::StTdc, j)?)
             .filter(|r| r.is_finite() && *r > 0.0)
     };
+    // Symmetric about 1, saturating at ×10 either way: the interesting range is 0.5–2, and one
+    // extreme cell should not wash the rest out.
     let mut span = 0.05f64;
     for c in 0..s.cells.len() {
         for j in 0..joints.len() {
@@ -266,6 +269,7 @@ fn ratio_map(
             }
         }
     }
+    let span = span.min(1.0);
     let panels = joints
         .iter()
         .enumerate()
@@ -273,6 +277,7 @@ fn ratio_map(
             caption: name.clone(),
             values: grid_of(s, |c| ratio(c, j)),
             contour: Some(grid_of(s, |c| ratio(c, j).map_or(f64::NAN, f64::log10))),
+            staircase: false,
         })
         .collect();
     let path = dir.join("ratio.png");
@@ -290,7 +295,7 @@ fn ratio_map(
                 hi: span,
                 log: true,
                 map: colors::diverging,
-                label: "TDC / ST-TDC (log)".into(),
+                label: "TDC / ST-TDC (log; saturates past ×10)".into(),
             },
             missing: DIVERGED,
             note: "black line: ratio 1 (the controllers tie); grey: either run diverged",
@@ -325,13 +330,14 @@ fn divergence_map(
                     1.0
                 }
             })),
+            staircase: true,
         })
         .collect();
     let path = dir.join("divergence.png");
     heatmap::draw(
         &path,
         &Heat {
-            title: "Divergence: when each run left the regime its numbers mean anything in",
+            title: "Divergence: when each run diverged (white: it ran to the end)",
             x_label,
             y_label,
             x_ticks,

@@ -1,7 +1,7 @@
 //! A row of heat-map panels over a 2-D grid with one colour bar, optional zero contours.
 
 use super::colors::short;
-use super::contour::zero_contour;
+use super::contour::{sign_edges, zero_contour};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -11,6 +11,9 @@ pub struct Panel {
     pub values: Vec<Vec<Option<f64>>>,
     /// Draw the zero contour of this field (NaN where undefined) in black.
     pub contour: Option<Vec<Vec<f64>>>,
+    /// Draw the contour along cell edges (a yes/no field, like diverged or not) instead of
+    /// interpolating between cell centres.
+    pub staircase: bool,
 }
 
 /// How values become colours.
@@ -121,9 +124,14 @@ pub fn draw(path: &Path, h: &Heat<'_>) -> Result<(), String> {
         }
         chart.draw_series(rects).map_err(e)?;
         if let Some(field) = &p.contour {
+            let segments = if p.staircase {
+                sign_edges(field)
+            } else {
+                zero_contour(field)
+            };
             chart
                 .draw_series(
-                    zero_contour(field)
+                    segments
                         .into_iter()
                         .map(|(a, b)| PathElement::new(vec![a, b], BLACK.stroke_width(3))),
                 )
@@ -142,40 +150,62 @@ fn colour_bar(
     } else {
         (s.lo - 1.0, s.lo + 1.0)
     };
-    let mut chart = ChartBuilder::on(area)
-        .margin_top(40)
-        .margin_bottom(50)
-        .margin_right(8)
-        .y_label_area_size(62)
-        .build_cartesian_2d(0f64..1f64, lo..hi)
-        .map_err(e)?;
-    let log = s.log;
-    let yf = |v: &f64| {
-        if log {
-            short(10f64.powf(*v))
-        } else {
-            short(*v)
-        }
-    };
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .disable_x_axis()
-        .y_labels(7)
-        .y_label_formatter(&yf)
-        .y_desc(s.label.as_str())
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 13))
-        .draw()
-        .map_err(e)?;
     let n = 100;
-    chart
-        .draw_series((0..n).map(|i| {
-            let y0 = lo + (hi - lo) * i as f64 / n as f64;
-            let y1 = lo + (hi - lo) * (i + 1) as f64 / n as f64;
-            let t = (i as f64 + 0.5) / n as f64;
-            Rectangle::new([(0.0, y0), (1.0, y1)], (s.map)(t).filled())
-        }))
-        .map_err(e)?;
+    let slice = |i: usize| lo + (hi - lo) * i as f64 / n as f64;
+    let builder = |area| {
+        let mut b = ChartBuilder::on(area);
+        b.margin_top(40)
+            .margin_bottom(50)
+            .margin_right(8)
+            .y_label_area_size(62);
+        b
+    };
+    // A log bar on a log axis, so its ticks fall on round values (1, 2, 5, 10 …).
+    if s.log {
+        let mut chart = builder(area)
+            .build_cartesian_2d(0f64..1f64, (10f64.powf(lo)..10f64.powf(hi)).log_scale())
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_labels(8)
+            .y_label_formatter(&|v: &f64| short(*v))
+            .y_desc(s.label.as_str())
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series((0..n).map(|i| {
+                let t = (i as f64 + 0.5) / n as f64;
+                Rectangle::new(
+                    [(0.0, 10f64.powf(slice(i))), (1.0, 10f64.powf(slice(i + 1)))],
+                    (s.map)(t).filled(),
+                )
+            }))
+            .map_err(e)?;
+    } else {
+        let mut chart = builder(area)
+            .build_cartesian_2d(0f64..1f64, lo..hi)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_labels(7)
+            .y_label_formatter(&|v: &f64| short(*v))
+            .y_desc(s.label.as_str())
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series((0..n).map(|i| {
+                let t = (i as f64 + 0.5) / n as f64;
+                Rectangle::new([(0.0, slice(i)), (1.0, slice(i + 1))], (s.map)(t).filled())
+            }))
+            .map_err(e)?;
+    }
     Ok(())
 }

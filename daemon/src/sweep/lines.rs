@@ -37,6 +37,19 @@ fn e(err: impl std::fmt::Display) -> String {
     err.to_string()
 }
 
+/// The label of log10 position `v` if 10^v is within 1 % of 1, 2 or 5 × 10^k, else none.
+fn round_log_label(v: f64) -> String {
+    let x = 10f64.powf(v);
+    let decade = 10f64.powf(v.floor());
+    for m in [1.0, 2.0, 5.0, 10.0] {
+        let nice = m * decade;
+        if (x / nice - 1.0).abs() < 0.01 {
+            return short(nice);
+        }
+    }
+    String::new()
+}
+
 fn bounds(panel: &LinePanel) -> (f64, f64, f64, f64) {
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for l in &panel.lines {
@@ -74,21 +87,26 @@ pub fn draw(
     panels: &[LinePanel],
     note: &str,
 ) -> Result<(), String> {
-    let height = 300 * panels.len() as u32 + 80;
-    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    let height = 220 * panels.len() as u32 + 80;
+    let root = BitMapBackend::new(path, (920, height)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let (top, footer) = root.split_vertically(height - 26);
     footer
         .draw(&Text::new(note, (12, 4), ("sans-serif", 14).into_font()))
         .map_err(e)?;
     let top = top.titled(title, ("sans-serif", 20)).map_err(e)?;
-    for (area, panel) in top.split_evenly((panels.len(), 1)).iter().zip(panels) {
+    for (n, (area, panel)) in top
+        .split_evenly((panels.len(), 1))
+        .iter()
+        .zip(panels)
+        .enumerate()
+    {
         let (x0, x1, mut y0, mut y1) = bounds(panel);
         if let Some((lo, hi)) = panel.y_range {
             (y0, y1) = (lo, hi + 0.1 * (hi - lo));
         }
         // Legend on the right, outside the data.
-        let (plot, legend) = area.split_horizontally(880);
+        let (plot, legend) = area.split_horizontally(670);
         let mut chart = ChartBuilder::on(&plot)
             .margin(8)
             .x_label_area_size(38)
@@ -97,15 +115,16 @@ pub fn draw(
             .map_err(e)?;
         let log = panel.log;
         let yf = |v: &f64| {
-            if log {
-                short(10f64.powf(*v))
-            } else {
-                short(*v)
-            }
+            if log { round_log_label(*v) } else { short(*v) }
         };
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
+        let mut mesh = chart.configure_mesh();
+        // Grid lines cost more PNG bytes than they help a reader here: ticks only.
+        mesh.disable_x_mesh();
+        if log {
+            // Many candidate ticks, labelled only where 10^v is 1, 2 or 5 × 10^k.
+            mesh.y_labels(60).disable_y_mesh();
+        }
+        mesh.x_desc(x_label)
             .y_desc(panel.y_label.as_str())
             .y_label_formatter(&yf)
             .label_style(("sans-serif", 13))
@@ -132,7 +151,7 @@ pub fn draw(
                     .draw_series(LineSeries::new(s.iter().copied(), color.stroke_width(2)))
                     .map_err(e)?;
                 chart
-                    .draw_series(s.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                    .draw_series(s.iter().map(|&p| Circle::new(p, 2, color.filled())))
                     .map_err(e)?;
             }
             if l.mark_missing {
@@ -146,7 +165,8 @@ pub fn draw(
                     .map_err(e)?;
             }
         }
-        for (i, l) in panel.lines.iter().enumerate() {
+        // One legend, beside the first panel: every panel has the same lines.
+        for (i, l) in panel.lines.iter().enumerate().filter(|_| n == 0) {
             let color = COLORS[i % COLORS.len()];
             let y = 20 + 22 * i as i32;
             legend

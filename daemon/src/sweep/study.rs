@@ -171,7 +171,8 @@ pub fn run(base: &Config, dir: &Path, threads: usize, points: usize) -> Result<(
         let s = sweep(base, &map.vary, &kinds, threads)?;
         let out = fig_dir.join(map.slug);
         let command = format!(
-            "rtmaster sweep {}",
+            "rtmaster sweep --duration {} {}",
+            base.cycle.duration_s,
             map.vary
                 .iter()
                 .map(|v| format!("--vary '{v}'"))
@@ -179,8 +180,11 @@ pub fn run(base: &Config, dir: &Path, threads: usize, points: usize) -> Result<(
                 .join(" ")
         );
         let figures = write_outputs(base, &s, &out, &command)?;
-        // The JSON repeats the CSV at ten times its size; the study keeps the CSV.
-        let _ = std::fs::remove_file(out.join("sweep.json"));
+        // The data (≈ 0.4 MB of CSV per map, ten times that as JSON) is not kept in the
+        // repository: the command above regenerates it exactly.
+        for f in ["sweep.json", "sweep.csv"] {
+            let _ = std::fs::remove_file(out.join(f));
+        }
         eprint!("{}", summary(&s));
         let _ = writeln!(
             speed,
@@ -200,17 +204,8 @@ pub fn run(base: &Config, dir: &Path, threads: usize, points: usize) -> Result<(
             let rel = f.strip_prefix(dir).unwrap_or(f);
             let _ = writeln!(sections, "![{}]({})\n", map.heading, rel.display());
         }
-        let _ = writeln!(
-            sections,
-            "Data: [`{}`]({}).\n",
-            out.join("sweep.csv")
-                .strip_prefix(dir)
-                .unwrap_or(&out)
-                .display(),
-            out.join("sweep.csv")
-                .strip_prefix(dir)
-                .unwrap_or(&out)
-                .display()
+        sections.push_str(
+            "The numbers behind the figures: run the command above with `--out DIR` (`sweep.csv`, `sweep.json`).\n\n",
         );
         sections.push_str(map.text);
     }
@@ -232,11 +227,13 @@ pub fn run(base: &Config, dir: &Path, threads: usize, points: usize) -> Result<(
 
 /// The key reference, generated from the code so it cannot drift.
 fn keys_section(base: &Config) -> String {
-    let mut s = String::from("\n### Pseudo-keys\n\n| key | meaning |\n|---|---|\n");
+    let mut s = String::from(
+        "\nPseudo-keys, for quantities no single configuration key holds:\n\n| key | meaning |\n|---|---|\n",
+    );
     for (name, _, meaning) in keys::PSEUDO_KEYS {
         let _ = writeln!(s, "| `{name}` | {meaning} |");
     }
-    s.push_str("\n### Configuration keys a sweep accepts\n\n");
+    s.push_str("\nConfiguration keys a sweep accepts (of the default configuration):\n\n");
     let list: Vec<String> = keys::valid_keys(base)
         .into_iter()
         .skip(keys::PSEUDO_KEYS.len())
