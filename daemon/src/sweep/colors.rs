@@ -117,3 +117,17 @@ pub fn short(v: f64) -> String {
         }
     }
 }
+
+/// The label of log10 position `v` if 10^v is within 1 % of 1, 2 or 5 × 10^k, else none: with many
+/// candidate ticks, a log axis gets round labels only.
+pub fn log_tick_label(v: f64) -> String {
+    let x = 10f64.powf(v);
+    let decade = 10f64.powf(v.floor());
+    for m in [1.0, 2.0, 5.0, 10.0] {
+        let nice = m * decade;
+        if (x / nice - 1.0).abs() < 0.01 {
+            return short(nice);
+        }
+    }
+    String::new()
+}

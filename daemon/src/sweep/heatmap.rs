@@ -1,6 +1,6 @@
 //! A row of heat-map panels over a 2-D grid with one colour bar, optional zero contours.
 
-use super::colors::short;
+use super::colors::{log_tick_label, short};
 use super::contour::{sign_edges, zero_contour};
 use plotters::prelude::*;
 use std::path::Path;
@@ -160,52 +160,30 @@ fn colour_bar(
             .y_label_area_size(62);
         b
     };
-    // A log bar on a log axis, so its ticks fall on round values (1, 2, 5, 10 …).
-    if s.log {
-        let mut chart = builder(area)
-            .build_cartesian_2d(0f64..1f64, (10f64.powf(lo)..10f64.powf(hi)).log_scale())
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_labels(8)
-            .y_label_formatter(&|v: &f64| short(*v))
-            .y_desc(s.label.as_str())
-            .label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
-        chart
-            .draw_series((0..n).map(|i| {
-                let t = (i as f64 + 0.5) / n as f64;
-                Rectangle::new(
-                    [(0.0, 10f64.powf(slice(i))), (1.0, 10f64.powf(slice(i + 1)))],
-                    (s.map)(t).filled(),
-                )
-            }))
-            .map_err(e)?;
-    } else {
-        let mut chart = builder(area)
-            .build_cartesian_2d(0f64..1f64, lo..hi)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_labels(7)
-            .y_label_formatter(&|v: &f64| short(*v))
-            .y_desc(s.label.as_str())
-            .label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
-        chart
-            .draw_series((0..n).map(|i| {
-                let t = (i as f64 + 0.5) / n as f64;
-                Rectangle::new([(0.0, slice(i)), (1.0, slice(i + 1))], (s.map)(t).filled())
-            }))
-            .map_err(e)?;
-    }
+    // Log scales are drawn in log10 units with many candidate ticks, labelled at 1, 2, 5 × 10^k.
+    let mut chart = builder(area)
+        .build_cartesian_2d(0f64..1f64, lo..hi)
+        .map_err(e)?;
+    let log = s.log;
+    let yf = |v: &f64| {
+        if log { log_tick_label(*v) } else { short(*v) }
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_labels(if log { 60 } else { 7 })
+        .y_label_formatter(&yf)
+        .y_desc(s.label.as_str())
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series((0..n).map(|i| {
+            let t = (i as f64 + 0.5) / n as f64;
+            Rectangle::new([(0.0, slice(i)), (1.0, slice(i + 1))], (s.map)(t).filled())
+        }))
+        .map_err(e)?;
     Ok(())
 }

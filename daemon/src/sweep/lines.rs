@@ -1,7 +1,7 @@
 //! Stacked line panels over one swept key; a diverged point breaks its line and is marked with a
 //! cross at the top of the panel.
 
-use super::colors::short;
+use super::colors::{log_tick_label, short};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -35,19 +35,6 @@ const COLORS: [RGBColor; 8] = [
 
 fn e(err: impl std::fmt::Display) -> String {
     err.to_string()
-}
-
-/// The label of log10 position `v` if 10^v is within 1 % of 1, 2 or 5 × 10^k, else none.
-fn round_log_label(v: f64) -> String {
-    let x = 10f64.powf(v);
-    let decade = 10f64.powf(v.floor());
-    for m in [1.0, 2.0, 5.0, 10.0] {
-        let nice = m * decade;
-        if (x / nice - 1.0).abs() < 0.01 {
-            return short(nice);
-        }
-    }
-    String::new()
 }
 
 fn bounds(panel: &LinePanel) -> (f64, f64, f64, f64) {
@@ -115,7 +102,7 @@ pub fn draw(
             .map_err(e)?;
         let log = panel.log;
         let yf = |v: &f64| {
-            if log { round_log_label(*v) } else { short(*v) }
+            if log { log_tick_label(*v) } else { short(*v) }
         };
         let mut mesh = chart.configure_mesh();
         // Grid lines cost more PNG bytes than they help a reader here: ticks only.
