@@ -212,7 +212,7 @@ pub fn run(base: &Config, dir: &Path, threads: usize, points: usize) -> Result<(
     md.push_str(
         "\n## Speed\n\nEach map as the study ran it (`rtmaster sweep --study`, release build), all cells × both \
          controllers, every run a full `sim`. CPU per run is the worker thread's own CPU time \
-         (CLOCK_THREAD_CPUTIME_ID), so it does not grow with other load; the wall-clock time does. \
+         (CLOCK_THREAD_CPUTIME_ID), which depends far less on other load than the wall-clock time (it still rises a little when the cores are shared). \
          Load average (`/proc/loadavg`, 1/5/15 min) at the start of each map:\n\n\
          | map | grid | runs | threads | wall s | CPU s per run | load average |\n|---|---|---|---|---|---|---|\n",
     );
