@@ -196,7 +196,7 @@ fn deadline_miss_floods_are_summarised_in_rosout() {
         joint: 1,
         kind: EventKind::JointLost,
         level: EventLevel::Error,
-        value: 3.0,
+        value: 50.0,
         ..miss(1600)
     };
     assert!(producer.push_event(&lost));
@@ -234,7 +234,7 @@ fn deadline_miss_floods_are_summarised_in_rosout() {
         .iter()
         .find(|l| l.function == "JointLost")
         .unwrap();
-    assert_eq!(lost.msg, "r_knee_pitch: lost after 3 missed replies");
+    assert_eq!(lost.msg, "r_knee_pitch: lost after 50 ms of silence");
     assert_eq!(lost.level, 40);
     std::fs::remove_dir_all(&dir).ok();
 }

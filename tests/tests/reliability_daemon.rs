@@ -312,9 +312,8 @@ fn sigterm_finishes_the_log() {
     let _ = d.wait_timeout(Duration::from_secs(10));
     let files = mcap_files(&logs);
     assert!(!files.is_empty(), "an MCAP log under {}", logs.display());
-    let s = inspect_json(&logs)
-        .or_else(|_| inspect_json(&files[0]))
-        .unwrap();
+    // The session folder (the log root would list its sessions instead).
+    let s = inspect_json(files[0].parent().unwrap()).unwrap();
     eprintln!(
         "MEASURED SIGTERM log: complete {}, cycles {} (last {} ≥ signal at {cycle_at_signal}), missing {}, drops {}",
         s["complete"],
