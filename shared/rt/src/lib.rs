@@ -14,7 +14,6 @@ use rtmaster_config as config;
 
 mod affinity;
 mod faults;
-pub mod limits;
 mod memory;
 mod report;
 mod request;
