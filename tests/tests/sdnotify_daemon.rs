@@ -66,7 +66,9 @@ fn ready_status_watchdog_while_beating_silence_during_a_stall_and_stopping() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let ctx = format!("{msgs:#?}\n{stdout}\n{stderr}");
-    assert!(out.status.success(), "launch failed: {ctx}");
+    // The 300-ms stall outlasts the drives' 100-ms watchdog: they fault, the others quick-stop,
+    // and the run completes but says control was interrupted (exit status 5).
+    assert_eq!(out.status.code(), Some(5), "launch: {ctx}");
     let status = status.unwrap_or_else(|| panic!("no status while running: {ctx}"));
     let rt = status
         .lines()
