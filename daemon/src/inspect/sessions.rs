@@ -48,19 +48,9 @@ pub fn is_log_root(path: &Path) -> bool {
             .is_ok_and(|entries| entries.filter_map(Result::ok).any(|e| e.path().is_dir()))
 }
 
-/// `YYYY-MM-DD HH:MM:SS` UTC of a wall-clock stamp (days to civil date: H. Hinnant's algorithm).
+/// `YYYY-MM-DD HH:MM:SS` UTC of a wall-clock stamp.
 pub fn utc(wall_ns: u64) -> String {
-    let secs = wall_ns / 1_000_000_000;
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
+    let (year, month, day, rem) = crate::logger::utc_civil(wall_ns);
     format!(
         "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02}",
         rem / 3600,

@@ -274,9 +274,20 @@ pub fn start_with(
 
 /// A session name `<prefix>-YYYYMMDD-HHMMSS` (UTC, from the wall clock): sorts by start time.
 pub fn session_name(prefix: &str) -> String {
-    let secs = wall_clock_ns() / 1_000_000_000;
+    let (year, month, day, rem) = utc_civil(wall_clock_ns());
+    format!(
+        "{prefix}-{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// (year, month, day, seconds into the day) in UTC of a wall-clock stamp: the one civil-date
+/// conversion (days since 1970-01-01 to a date, Howard Hinnant's algorithm).
+pub fn utc_civil(wall_ns: u64) -> (i64, i64, i64, u64) {
+    let secs = wall_ns / 1_000_000_000;
     let (days, rem) = (secs / 86_400, secs % 86_400);
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
     let z = days as i64 + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z.rem_euclid(146_097);
@@ -285,11 +296,5 @@ pub fn session_name(prefix: &str) -> String {
     let mp = (5 * doy + 2) / 153;
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{prefix}-{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
+    (yoe + era * 400 + i64::from(month <= 2), month, day, rem)
 }
