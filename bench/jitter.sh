@@ -3,7 +3,11 @@
 # the same host, with the same period, priority and CPU as the master's RT thread, idle and with the
 # other core loaded; then the scale runs (12 joints at 1 kHz, 6 joints at 2 and 4 kHz).
 #
-#   bench/jitter.sh [--duration-s S] [--quick] [--only cyclictest|rtmaster|all] [--out DIR]
+#   bench/jitter.sh [--duration-s S] [--quick] [--pairs N] [--only cyclictest|rtmaster|all] [--out DIR]
+#
+# The 1 kHz idle comparison is run as N alternated pairs (cyclictest, rtmaster, cyclictest, ...;
+# default 3), and summary.md gives each pair's ratios and their median and spread: one pair on a
+# shared VM can be off by a factor of two either way.
 #
 # Needs root (SCHED_FIFO), cyclictest (Debian rt-tests), stress-ng and python3. Writes machine.md,
 # one JSON per run, the raw histograms and logs, and summary.md into DIR (bench/results/<time>).
@@ -13,6 +17,7 @@ set -euo pipefail
 REPO=$(cd "$(dirname "$0")/.." && pwd)
 BENCH="$REPO/bench"
 DURATION_S=60
+PAIRS=3
 ONLY=all
 OUT=""
 RTMASTER=${RTMASTER:-$REPO/target/release/rtmaster}
@@ -23,9 +28,10 @@ while [ $# -gt 0 ]; do
     case "$1" in
         --duration-s) DURATION_S=$2; shift 2 ;;
         --quick) DURATION_S=10; shift ;;
+        --pairs) PAIRS=$2; shift 2 ;;
         --only) ONLY=$2; shift 2 ;;
         --out) OUT=$2; shift 2 ;;
-        -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
         *) echo "jitter.sh: unknown argument $1" >&2; exit 2 ;;
     esac
 done
@@ -106,8 +112,9 @@ machine_facts() {
     else
         hz="unknown (no kernel config, /proc/timer_list unreadable)"
     fi
-    if [ -r /sys/kernel/debug/sched/preempt ]; then
-        preempt="$(cat /sys/kernel/debug/sched/preempt) (/sys/kernel/debug/sched/preempt)"
+    # -r can be true while the read itself is refused (debugfs under a locked-down kernel).
+    if preempt=$(cat /sys/kernel/debug/sched/preempt 2>/dev/null); then
+        preempt="$preempt (/sys/kernel/debug/sched/preempt)"
     else
         preempt="$(dmesg 2>/dev/null | grep -m1 -o 'Dynamic Preempt: .*' || true)"
         preempt="${preempt:+$preempt (dmesg)}"
@@ -208,11 +215,13 @@ rtmaster_ready && WANT_RT=1
 want_ct() { [ "$ONLY" != rtmaster ]; }
 
 # Each rtmaster run right after its baseline, so both see the same host conditions.
-want_ct && run_cyclictest cyclictest-1khz-idle 1000 idle
-[ $WANT_RT = 1 ] && run_rtmaster rtmaster-6j-1khz-idle "$BENCH/configs/six-joints-1khz.toml" idle cyclictest-1khz-idle
+for i in $(seq 1 "$PAIRS"); do
+    want_ct && run_cyclictest "cyclictest-1khz-idle-p$i" 1000 idle
+    [ $WANT_RT = 1 ] && run_rtmaster "rtmaster-6j-1khz-idle-p$i" "$BENCH/configs/six-joints-1khz.toml" idle "cyclictest-1khz-idle-p$i"
+done
 want_ct && run_cyclictest cyclictest-1khz-load 1000 load
 [ $WANT_RT = 1 ] && run_rtmaster rtmaster-6j-1khz-load "$BENCH/configs/six-joints-1khz.toml" load cyclictest-1khz-load
-[ $WANT_RT = 1 ] && run_rtmaster rtmaster-12j-1khz-idle "$BENCH/configs/twelve-joints-1khz.toml" idle cyclictest-1khz-idle
+[ $WANT_RT = 1 ] && run_rtmaster rtmaster-12j-1khz-idle "$BENCH/configs/twelve-joints-1khz.toml" idle "cyclictest-1khz-idle-p$PAIRS"
 want_ct && run_cyclictest cyclictest-2khz-idle 500 idle
 [ $WANT_RT = 1 ] && run_rtmaster rtmaster-6j-2khz-idle "$BENCH/configs/six-joints-2khz.toml" idle cyclictest-2khz-idle
 want_ct && run_cyclictest cyclictest-4khz-idle 250 idle

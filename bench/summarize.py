@@ -207,6 +207,40 @@ def table(results_dir):
                 f"| {name} | {r.get('samples')} | {pcts} | {r.get('overflows')} | {fmt(r.get('steal_pct'))} "
                 f"| {fmt(r.get('loadavg'))} |"
             )
+    return "\n".join(lines) + pairs_table(results)
+
+
+def pairs_table(results):
+    """Markdown: the alternated 1 kHz idle pairs (`-pN` suffixes), each rtmaster/cyclictest ratio at
+    p50, p99, p99.9 and max, then the median and the min-max spread over the pairs."""
+    rows = []
+    for name, r in results.items():
+        m = re.match(r"^rtmaster-(.+)-p(\d+)$", name)
+        if not m or r.get("status") != "ok":
+            continue
+        base = results.get(r.get("baseline", ""), {})
+        ratios = []
+        for mine, theirs in (("wake_p50_us", "p50_us"), ("wake_p99_us", "p99_us"),
+                             ("wake_p999_us", "p999_us"), ("wake_max_us", "max_us")):
+            a, b = r.get(mine), base.get(theirs)
+            ratios.append(a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b > 0 else None)
+        rows.append((m.group(1), int(m.group(2)), ratios))
+    if not rows:
+        return ""
+    lines = ["", "", "| alternated pair | rtmaster/cyclictest p50 | p99 | p99.9 | max |", "|---|---|---|---|---|"]
+    for scen, i, ratios in sorted(rows):
+        lines.append(f"| {scen} pair {i} | " + " | ".join("n/a" if x is None else f"{x:.2f}" for x in ratios) + " |")
+    for scen in sorted({r[0] for r in rows}):
+        cols = list(zip(*[r[2] for r in rows if r[0] == scen]))
+        cells = []
+        for col in cols:
+            xs = sorted(x for x in col if x is not None)
+            if not xs:
+                cells.append("n/a")
+                continue
+            med = xs[len(xs) // 2] if len(xs) % 2 else (xs[len(xs) // 2 - 1] + xs[len(xs) // 2]) / 2
+            cells.append(f"**{med:.2f}** ({xs[0]:.2f}–{xs[-1]:.2f})")
+        lines.append(f"| {scen}: median (min–max) over {len(cols[0])} pairs | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

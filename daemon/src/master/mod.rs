@@ -579,6 +579,28 @@ fn spawn_salvage(log_dir: &std::path::Path) {
     }
 }
 
+/// Hold `realtime.cpu_latency_limit_us` for a realtime run (`rtmaster_rt::pm_qos` says why); a
+/// refusal is a warning, like every other real-time setting. Lockstep has no deadlines to protect.
+fn hold_cpu_latency_limit(
+    limit_us: i64,
+    clock: ClockMode,
+) -> (Option<rtmaster_shared::rt::CpuLatencyLimit>, Option<String>) {
+    if clock != ClockMode::Realtime || limit_us < 0 {
+        return (None, None);
+    }
+    let limit_us = u32::try_from(limit_us).unwrap_or(u32::MAX);
+    match rtmaster_shared::rt::pm_qos::hold(limit_us) {
+        Ok(held) => (Some(held), None),
+        Err(e) => (
+            None,
+            Some(format!(
+                "realtime.cpu_latency_limit_us = {limit_us}: {} refused: {e}",
+                rtmaster_shared::rt::pm_qos::DEVICE
+            )),
+        ),
+    }
+}
+
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
 ///
 /// Order: the RT thread first applies its real-time settings and reports what is in force (the
@@ -603,7 +625,11 @@ pub fn start(
         .name("rtmaster-rt".into())
         .spawn(move || {
             let cfg = rt_cfg;
-            let report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
+            // Held until this thread's loop is over (dropped with the closure's locals).
+            let (_latency_limit, latency_warning) =
+                hold_cpu_latency_limit(cfg.realtime.cpu_latency_limit_us, clock);
+            let mut report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
+            report.warnings.extend(latency_warning);
             for w in &report.warnings {
                 eprintln!("rtmaster: warning: real-time setting refused, carrying on: {w}");
             }

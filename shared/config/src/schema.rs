@@ -221,6 +221,16 @@ pub struct RealtimeConfig {
     pub emulator_priority: u8,
     pub emulator_cpu: usize,
     pub lock_memory: bool,
+    /// CPU wake-up latency limit the daemon holds on `/dev/cpu_dma_latency` while it runs (PM QoS,
+    /// system-wide), in µs; -1 makes no request. 0 keeps idle CPUs out of halt, which on a VM is
+    /// most of a timer wake-up's latency (`rtmaster_rt::pm_qos`). Optional so that configuration
+    /// files written before it keep working.
+    #[serde(default = "default_cpu_latency_limit_us")]
+    pub cpu_latency_limit_us: i64,
+}
+
+fn default_cpu_latency_limit_us() -> i64 {
+    0
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

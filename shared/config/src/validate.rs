@@ -487,6 +487,16 @@ impl Config {
                 ));
             }
         }
+        if self.realtime.cpu_latency_limit_us < -1
+            || self.realtime.cpu_latency_limit_us > i64::from(i32::MAX)
+        {
+            return Err(ConfigError::invalid(
+                f,
+                "realtime.cpu_latency_limit_us",
+                self.realtime.cpu_latency_limit_us,
+                "must be -1 (no request) or a limit in [0, 2147483647] µs",
+            ));
+        }
         // [log]
         if self.log.dir.is_empty() {
             return Err(ConfigError::invalid(

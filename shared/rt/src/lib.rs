@@ -15,6 +15,7 @@ use rtmaster_config as config;
 mod affinity;
 mod faults;
 mod memory;
+pub mod pm_qos;
 mod report;
 mod request;
 mod sched;
@@ -24,6 +25,7 @@ mod slack;
 mod tests;
 
 pub use faults::{PageFaults, page_faults};
+pub use pm_qos::CpuLatencyLimit;
 pub use report::{RtReport, SchedPolicy, read_report};
 pub use request::RtRequest;
 

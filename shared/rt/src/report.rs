@@ -57,6 +57,8 @@ pub struct RtReport {
     pub memory_locked_kib: u64,
     /// Timer slack of the thread (`PR_GET_TIMERSLACK`).
     pub timer_slack_ns: u64,
+    /// The system-wide CPU wake-up latency limit in force (`pm_qos`), µs; `None` if unreadable.
+    pub cpu_latency_limit_us: Option<i32>,
     /// One line per requested setting that is not in force, and why.
     pub warnings: Vec<String>,
 }
@@ -93,6 +95,7 @@ pub fn read_report() -> RtReport {
         cpus,
         memory_locked_kib,
         timer_slack_ns,
+        cpu_latency_limit_us: crate::pm_qos::in_force_us(),
         warnings,
     }
 }
@@ -103,7 +106,8 @@ impl fmt::Display for RtReport {
         let cpus: Vec<String> = self.cpus.iter().map(ToString::to_string).collect();
         write!(
             f,
-            "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} warnings=",
+            "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} \
+             cpu_latency_limit_us={} warnings=",
             self.policy,
             self.priority,
             if cpus.is_empty() {
@@ -113,6 +117,10 @@ impl fmt::Display for RtReport {
             },
             self.memory_locked_kib,
             self.timer_slack_ns,
+            match self.cpu_latency_limit_us {
+                Some(us) => us.to_string(),
+                None => "unknown".to_string(),
+            },
         )?;
         if self.warnings.is_empty() {
             f.write_str("none")

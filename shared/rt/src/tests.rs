@@ -187,6 +187,7 @@ fn report_is_one_line_with_every_field() {
         "cpus=",
         "memory_locked_kib=",
         "timer_slack_ns=",
+        "cpu_latency_limit_us=",
         "warnings=",
     ] {
         assert!(line.contains(key), "{line}");
@@ -219,4 +220,38 @@ fn requests_follow_the_realtime_config() {
         (Some(rt.emulator_priority), Some(rt.emulator_cpu))
     );
     assert_eq!(m.lock_memory, rt.lock_memory);
+}
+
+/// The limit is in force while held and withdrawn when dropped (the kernel keeps the smallest
+/// request of the open files). Needs root; elsewhere opening the device must fail, not pretend.
+#[test]
+fn a_cpu_latency_limit_lasts_as_long_as_it_is_held() {
+    use crate::pm_qos;
+    match pm_qos::hold(0) {
+        Ok(held) => {
+            assert_eq!(held.requested_us, 0);
+            assert_eq!(pm_qos::in_force_us(), Some(0));
+            // Another process's (or test's) 0-µs request may outlive ours: only check that ours
+            // is gone when we are the only holder, i.e. when a larger request can be seen.
+            let wider = pm_qos::hold(123).expect("a second request on the same device");
+            assert_eq!(pm_qos::in_force_us(), Some(0), "the smallest request wins");
+            drop(held);
+            let now = pm_qos::in_force_us().expect("readable while we hold it");
+            assert!(
+                now == 0 || now == 123,
+                "after dropping the 0-µs request: {now}"
+            );
+            drop(wider);
+        }
+        Err(e) => {
+            // Not root: the device is 0600. The error must be the kernel's, not an invented one.
+            assert!(
+                matches!(
+                    e.kind(),
+                    std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::NotFound
+                ),
+                "{e}"
+            );
+        }
+    }
 }
