@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # bench/trace-wakeup.sh: what happens on the master's CPU between the timer firing and the RT thread
-# running, for cyclictest and for `rtmaster launch` with and without a PM QoS request of 0 µs on
-# /dev/cpu_dma_latency (issue 14, part 2).
+# running, for cyclictest and for `rtmaster launch` with its PM QoS request on /dev/cpu_dma_latency
+# (realtime.cpu_latency_limit_us = 0, the default) and without one (-1) (issue 14, part 2).
 #
 #   bench/trace-wakeup.sh [--out DIR] [--seconds S]
 #
@@ -47,23 +47,21 @@ trace_window() { # NAME: trace RT_CPU for SECONDS_TRACED seconds into OUT/NAME.t
     cp "$T/trace" "$OUT/$1.trace"
     echo 0 >"$T/events/enable"
 }
-hold_dma_latency() { # SECONDS: hold a 0-µs PM QoS request for that long (what cyclictest does by default)
-    python3 -c 'import os,struct,sys,time
-fd=os.open("/dev/cpu_dma_latency",os.O_RDWR); os.write(fd,struct.pack("i",0)); time.sleep(float(sys.argv[1]))' "$1" &
-}
-run_launch() { # NAME
-    local dur=$((SECONDS_TRACED + 4))
-    (cd "$OUT" && "$RTMASTER" launch --config "$CONFIG" --duration "$dur" --controller tdc >"$OUT/$1.log" 2>&1) &
+run_launch() { # NAME CPU_LATENCY_LIMIT_US
+    local dur=$((SECONDS_TRACED + 4)) cfg="$OUT/$1.toml"
+    sed -E "s/^cpu_latency_limit_us = -?[0-9]+/cpu_latency_limit_us = $2/" "$CONFIG" >"$cfg"
+    grep -q "^cpu_latency_limit_us = $2\b" "$cfg" || { echo "trace-wakeup.sh: $CONFIG has no cpu_latency_limit_us" >&2; exit 1; }
+    (cd "$OUT" && "$RTMASTER" launch --config "$cfg" --duration "$dur" --controller tdc >"$OUT/$1.log" 2>&1) &
     local pid=$!
     sleep 2.5; trace_window "$1"; wait "$pid"
 }
 echo "== cyclictest -m -p $PRIO -a $RT_CPU -i 1000" >&2
 cyclictest -m -p "$PRIO" -a "$RT_CPU" -i 1000 -l $(( (SECONDS_TRACED + 3) * 1000 )) -q >"$OUT/cyclictest.log" 2>&1 &
 ct=$!; sleep 1.5; trace_window cyclictest; wait "$ct"
-echo "== rtmaster launch (no PM QoS request)" >&2
-RTMASTER_CPU_DMA_LATENCY_US=off run_launch launch-no-qos
-echo "== rtmaster launch (0 µs PM QoS request held by another process)" >&2
-hold_dma_latency $((SECONDS_TRACED + 8)); holder=$!
-sleep 0.3; run_launch launch-qos-0; kill "$holder" 2>/dev/null || true
-python3 "$REPO/bench/trace_wakeup.py" "$OUT"/cyclictest.trace "$OUT"/launch-no-qos.trace "$OUT"/launch-qos-0.trace | tee "$OUT/summary.md"
+echo "== rtmaster launch, realtime.cpu_latency_limit_us = -1 (no PM QoS request)" >&2
+run_launch launch-no-limit -1
+echo "== rtmaster launch, realtime.cpu_latency_limit_us = 0 (the default)" >&2
+run_launch launch-limit-0 0
+python3 "$REPO/bench/trace_wakeup.py" "$OUT"/cyclictest.trace "$OUT"/launch-no-limit.trace "$OUT"/launch-limit-0.trace | tee "$OUT/summary.md"
+grep -H "^wake latency" "$OUT"/launch-*.log | sed "s|^$OUT/||" | tee -a "$OUT/summary.md"
 echo "results: $OUT" >&2
