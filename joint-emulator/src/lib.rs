@@ -11,7 +11,7 @@
 //! on the cyclic path; the mailbox is only answered between frames.
 
 mod bus_io;
-mod drive;
+pub mod drive;
 mod joint;
 mod replica;
 

@@ -308,8 +308,9 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
     );
 
     // The absolute grid: every logged stamp is start + offset + k·T with one offset for the whole
-    // run (a schedule re-anchored at the late wake-up would shift it), and the first wake-up after
-    // the stall is measured against t0 + resumed·T: 5.5 − 5 = half a period late, not "on time".
+    // run (a schedule re-anchored at the late wake-up would shift it). The wake-up that came 5.5
+    // periods late is logged as 5.5 periods late (true lateness, as cyclictest counts it: measured
+    // against the deadline slept for), not as the half period it was past the slot it resumed at.
     let cycles = timing.cycles();
     let offset = |k: u64| {
         timing.rows[timing.by_cycle[&k]][timing.cols["stamp_ns"]]
@@ -323,13 +324,20 @@ fn stall_of_5_5_periods_skips_5_deadlines_once_and_stays_on_the_grid_joints_hold
     }
     let late_us = timing.get(resumed, "wake_latency_us");
     assert!(
-        (500.0..1000.0).contains(&late_us),
-        "woke {late_us} µs after t0 + {resumed}·T"
+        (5500.0..6000.0).contains(&late_us),
+        "woke {late_us} µs after t0 + {stalled}·T, the deadline slept for"
     );
-    for &k in cycles.iter().filter(|&&k| k > resumed) {
-        assert!(
-            timing.get(k, "wake_latency_us") < 1000.0,
-            "latency is measured against the grid: never a whole period"
+    // Every later wake-up a whole period late or more skipped deadlines of its own (and the total
+    // says so); every other one was less than a period late.
+    for w in cycles.windows(2).filter(|w| w[0] >= resumed) {
+        let skipped =
+            timing.get(w[1], "missed_deadlines_total") - timing.get(w[0], "missed_deadlines_total");
+        let late_us = timing.get(w[1], "wake_latency_us");
+        assert_eq!(
+            late_us >= 1000.0,
+            skipped > 0.0,
+            "cycle {}: {late_us} µs late, {skipped} deadline(s) skipped",
+            w[1]
         );
     }
 

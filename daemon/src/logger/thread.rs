@@ -452,11 +452,7 @@ impl Logger {
 
 /// The controller's name in the log, from the record's code.
 pub fn controller_name(code: u8) -> &'static str {
-    match code {
-        0 => "tdc",
-        1 => "st-tdc",
-        _ => "unknown",
-    }
+    rtmaster_shared::config::ControllerKind::from_code(code).map_or("unknown", |k| k.as_str())
 }
 
 /// Space available to unprivileged writers on the file system holding `dir`, KiB.

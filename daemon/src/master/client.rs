@@ -71,7 +71,7 @@ pub fn render(r: &StatusReply) -> String {
         r.master_id,
         r.phase_str(),
         ClockMode::from_u8(r.clock).as_str(),
-        if r.controller == 0 { "tdc" } else { "st-tdc" },
+        crate::logger::controller_name(r.controller),
         r.cycle,
         r.control_cycle,
         r.period_ns / 1000

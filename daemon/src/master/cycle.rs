@@ -48,15 +48,23 @@ pub struct RunParams {
     /// `scheduled_ns` count from here, so `start_wall_ns + scheduled_ns` is the deadline's wall time.
     pub start_mono_ns: u64,
     pub inject: Injections,
+    /// Arm the allocation and page-fault probes in the steady state (the daemon's RT thread; not
+    /// `sim`, whose runs share the process and its one allocation probe).
+    pub probes: bool,
 }
 
-/// Fault injection (`--inject-stall`, `--inject-nan`), each fired once, at the first control
-/// cycle at or after the one given (a spontaneous skip must not make it miss its cycle).
+/// Most stalls one run injects (`sim --inject-gap` is repeatable).
+pub const MAX_STALLS: usize = 8;
+
+/// Fault injection (`--inject-stall`, `--inject-nan`, `sim --inject-gap`), each fired once, at
+/// the first control cycle at or after the one given (a spontaneous skip must not make it miss
+/// its cycle).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Injections {
-    /// (control cycle, ns): after that cycle's wake-up the loop sleeps this long, as a late
-    /// wake-up would (one `clock_nanosleep`, no allocation).
-    pub stall: Option<(u64, u64)>,
+    /// (control cycle, ns), in the order they fire: after that cycle's wake-up the loop sleeps
+    /// this long, as a late wake-up would (one `clock_nanosleep`, no allocation); in lockstep the
+    /// deadlines it passes are skipped outright.
+    pub stalls: [Option<(u64, u64)>; MAX_STALLS],
     /// (control cycle, joint index): the controller's torque for the joint becomes NaN before
     /// the master's output check.
     pub nan: Option<(u64, usize)>,
@@ -95,6 +103,8 @@ pub struct RtOutcome {
     pub faults_steady: PageFaults,
     /// RT thread page faults over the whole loop, start-up and shutdown cycles included.
     pub faults_loop: PageFaults,
+    /// The controller fault that ended the run, if one did.
+    pub fault: Option<ControllerFault>,
 }
 
 /// Where the session is. Quick stop is a phase of its own: the others hold while a joint is out.
@@ -128,7 +138,6 @@ struct Joints {
     newest: [Option<JointReply>; MAX_JOINTS],
     wants: [Want; MAX_JOINTS],
     torque_on: [bool; MAX_JOINTS],
-    in_control: [bool; MAX_JOINTS],
     identified_once: [bool; MAX_JOINTS],
     faulted: [bool; MAX_JOINTS],
     becoming_lost: [bool; MAX_JOINTS],
@@ -251,19 +260,7 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     };
     board.bus_ready.store(true, Relaxed);
     let mut m = Master::new(p, board, sink, ports);
-    loop {
-        let tick = m.wait();
-        m.receive(&tick);
-        m.judge(&tick);
-        m.supervise(&tick);
-        m.update(&tick);
-        m.send(&tick);
-        m.publish(&tick);
-        if m.finished() {
-            break;
-        }
-        m.k += 1;
-    }
+    while m.cycle() {}
     m.finish()
 }
 
@@ -305,7 +302,6 @@ impl<'a, T: Transport> Master<'a, T> {
                 newest: [None; MAX_JOINTS],
                 wants: [Want::Init; MAX_JOINTS],
                 torque_on: [false; MAX_JOINTS],
-                in_control: [false; MAX_JOINTS],
                 identified_once: [false; MAX_JOINTS],
                 faulted: [false; MAX_JOINTS],
                 becoming_lost: [false; MAX_JOINTS],
@@ -316,7 +312,7 @@ impl<'a, T: Transport> Master<'a, T> {
             record: CycleRecord {
                 joint_count: n as u8,
                 wkc_expected: n as u16,
-                controller: p.kind as u8,
+                controller: p.kind.code(),
                 ..Default::default()
             },
             judged: Judgement::default(),
@@ -325,10 +321,50 @@ impl<'a, T: Transport> Master<'a, T> {
             probes: Probes {
                 armed_at: None,
                 faults_armed: PageFaults::default(),
-                faults_loop_start: page_faults(),
+                faults_loop_start: if p.probes {
+                    page_faults()
+                } else {
+                    PageFaults::default()
+                },
             },
             out: RtOutcome::default(),
         }
+    }
+
+    /// One cycle, the loop body of docs/design.md; false once the session is over.
+    pub fn cycle(&mut self) -> bool {
+        let tick = self.wait();
+        self.receive(&tick);
+        self.judge(&tick);
+        self.supervise(&tick);
+        self.update(&tick);
+        self.send(&tick);
+        self.publish(&tick);
+        if self.finished() {
+            return false;
+        }
+        self.k += 1;
+        true
+    }
+
+    /// The control cycle just run (None outside the control phase).
+    pub fn control_cycle(&self) -> Option<u64> {
+        self.control_k
+    }
+
+    /// The record of the cycle just run.
+    pub fn record(&self) -> &CycleRecord {
+        &self.record
+    }
+
+    /// The transport (`sim` reads its legs' state).
+    pub fn bus(&self) -> &T {
+        &self.bus
+    }
+
+    /// The controller fault of this session, once one happened.
+    pub fn fault(&self) -> Option<ControllerFault> {
+        self.out.fault
     }
 
     fn scheduled(&self, k: u64) -> u64 {
@@ -382,7 +418,12 @@ impl<'a, T: Transport> Master<'a, T> {
         );
     }
 
-    /// Sleep until t_k (absolute), measure the lateness against the grid, skip passed deadlines.
+    /// Sleep until t_k (absolute), measure how late the wake-up really was, skip passed deadlines.
+    ///
+    /// The lateness is measured against the deadline slept for, whole periods included (as
+    /// cyclictest measures it), so the histogram's p99.9 and max show a wake-up several periods
+    /// late as such; the deadlines it passed are skipped, counted and reported (`DeadlineMissed`),
+    /// and the loop goes on at the next slot of the grid.
     fn wait(&mut self) -> Tick {
         let deadline = self.t0_ns + self.k * self.period_ns;
         if !self.lockstep {
@@ -396,14 +437,12 @@ impl<'a, T: Transport> Master<'a, T> {
                 sync_time_ns: self.k * self.period_ns,
             }
         } else {
-            let mut wake = wait::monotonic_ns();
-            let mut late = wake.saturating_sub(deadline);
+            let wake = wait::monotonic_ns();
+            let late = wake.saturating_sub(deadline);
+            self.board.latency.record(late);
             if late >= self.period_ns {
                 self.skip(late / self.period_ns, late);
-                wake = wait::monotonic_ns();
-                late = wake.saturating_sub(self.t0_ns + self.k * self.period_ns);
             }
-            self.board.latency.record(late);
             Tick {
                 wake_ns: wake,
                 late_ns: late as i64,
@@ -414,13 +453,16 @@ impl<'a, T: Transport> Master<'a, T> {
 
     /// `--inject-stall`: once, at the first control cycle at or after the one given.
     fn inject_stall(&mut self) {
-        let Some((at, ns)) = self.inject.stall else {
+        let Some(i) = self.inject.stalls.iter().position(Option::is_some) else {
+            return;
+        };
+        let Some((at, ns)) = self.inject.stalls[i] else {
             return;
         };
         if self.control_start.is_none_or(|s| self.k - s < at) {
             return;
         }
-        self.inject.stall = None;
+        self.inject.stalls[i] = None;
         if self.lockstep {
             // Virtual time: the deadlines the stall would pass are skipped outright (the joints'
             // physics runs through them with the torque held), as `sim --inject-gap`.
@@ -446,6 +488,10 @@ impl<'a, T: Transport> Master<'a, T> {
         loop {
             let j = &self.joints;
             if !(0..n).any(|i| j.ever[i] && !j.tracks[i].lost) {
+                if j.newest[..n].iter().any(Option::is_some) {
+                    // The first replies are in (an in-process bus answers at once).
+                    return;
+                }
                 // Nobody to wait for (start-up, or every joint lost): pace at the real period
                 // instead of spinning.
                 wait::sleep_until(tick.wake_ns + self.period_ns);
@@ -705,7 +751,7 @@ impl<'a, T: Transport> Master<'a, T> {
         let n = self.n;
         let Some(kc) = self.control_k else {
             self.torque[..n].fill(0.0);
-            self.joints.in_control[..n].fill(false);
+            self.bank.idle();
             return;
         };
         let start = self.control_start.unwrap_or(self.k);
@@ -717,19 +763,13 @@ impl<'a, T: Transport> Master<'a, T> {
                 latch_k: (tx.cycle + 1).saturating_sub(start),
             });
             js.torque_on[j] = js.wants[j] == Want::Go && js.tracks[j].ready();
-            if js.torque_on[j]
-                && !js.in_control[j]
-                && kc > 0
-                && let Some(sample) = self.samples[j]
-            {
-                self.bank.reenter(j, sample);
-            }
         }
         let mut fault = self
             .bank
-            .step_latched(
+            .step_gated(
                 kc,
                 &self.samples[..n],
+                &self.joints.torque_on[..n],
                 &mut self.torque[..n],
                 &mut self.record.joints[..n],
             )
@@ -755,20 +795,17 @@ impl<'a, T: Transport> Master<'a, T> {
                 0.0,
             );
             self.out.error = Some(format!("controller fault: {f}"));
+            self.out.fault = Some(f);
             self.out.end = EndReason::ControllerFault;
             self.shut_down();
             self.joints.wants[..n].fill(Want::Shutdown);
             self.joints.torque_on[..n].fill(false);
-        }
-        for j in 0..n {
-            if !self.joints.torque_on[j] {
-                self.torque[j] = 0.0;
-                self.bank.set_applied(j, 0.0);
+            for j in 0..n {
+                self.bank.switch_off(j, &mut self.torque[..n]);
             }
-            self.joints.in_control[j] = self.joints.torque_on[j];
         }
         self.board.control_cycle.store(kc, Relaxed);
-        if kc >= WARMUP_CYCLES && self.probes.armed_at.is_none() {
+        if self.p.probes && kc >= WARMUP_CYCLES && self.probes.armed_at.is_none() {
             self.arm_probes();
         }
         if kc + 1 >= self.p.cfg.cycle_count() && !self.stopping() {
@@ -922,10 +959,12 @@ impl<'a, T: Transport> Master<'a, T> {
             self.out.alloc = alloc_probe::disarm();
             self.out.armed_cycles = self.k - a;
         }
-        let faults_end = page_faults();
-        self.out.faults_loop = faults_end - self.probes.faults_loop_start;
-        if self.probes.armed_at.is_some() {
-            self.out.faults_steady = faults_end - self.probes.faults_armed;
+        if self.p.probes {
+            let faults_end = page_faults();
+            self.out.faults_loop = faults_end - self.probes.faults_loop_start;
+            if self.probes.armed_at.is_some() {
+                self.out.faults_steady = faults_end - self.probes.faults_armed;
+            }
         }
         self.out.interruptions = self.counters.quick_stops;
         self.out.cycles = self.k + 1;

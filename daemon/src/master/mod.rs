@@ -17,20 +17,23 @@ mod supervisor;
 pub use client::{StatusArgs, status_main, stop_main};
 
 use board::Board;
-pub use cycle::Injections;
+pub use cycle::{Injections, MAX_STALLS, Master, RunParams};
 use rtmaster_shared::bus::{ClockMode, ServiceNames};
 use rtmaster_shared::config::{Config, ControllerKind, ScenarioName};
 use rtmaster_shared::metrics::TrackingTable;
 use rtmaster_shared::record::EventKind;
 use rtmaster_shared::rt::{PageFaults, RtRequest};
+pub use sink::LogSink;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
+pub use transport::Transport;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ControllerArg {
-    Tdc,
-    StTdc,
+/// `--controller NAME`: one of [`ControllerKind::ALL`] (the configuration's names).
+pub fn controller_arg() -> impl clap::builder::TypedValueParser<Value = ControllerKind> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(ControllerKind::names())
+        .map(|s| s.parse::<ControllerKind>().expect("a listed name"))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -60,8 +63,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Controller (default: `controller.kind`).
-    #[arg(long, value_enum)]
-    pub controller: Option<ControllerArg>,
+    #[arg(long, value_parser = controller_arg())]
+    pub controller: Option<ControllerKind>,
     /// `realtime`: wall-clock deadlines. `lockstep`: virtual time, frame k only once every reply to
     /// k−1 is in; deterministic, equal to `rtmaster sim`.
     #[arg(long, value_enum, default_value = "realtime")]
@@ -155,10 +158,12 @@ impl InjectArgs {
                 cfg.joint_count()
             ));
         }
+        let mut stalls = [None; cycle::MAX_STALLS];
+        stalls[0] = self
+            .inject_stall
+            .map(|s| (s.cycle, (s.periods * cfg.cycle.period_ns as f64) as u64));
         Ok(Injections {
-            stall: self
-                .inject_stall
-                .map(|s| (s.cycle, (s.periods * cfg.cycle.period_ns as f64) as u64)),
+            stalls,
             nan: self.inject_nan.map(|n| (n.cycle, n.joint)),
         })
     }
@@ -184,11 +189,7 @@ impl Args {
         if let Some(d) = &self.log_dir {
             cfg.log.dir = d.display().to_string();
         }
-        let kind = match self.controller {
-            Some(ControllerArg::Tdc) => ControllerKind::Tdc,
-            Some(ControllerArg::StTdc) => ControllerKind::StTdc,
-            None => cfg.controller.kind,
-        };
+        let kind = self.controller.unwrap_or(cfg.controller.kind);
         let clock = match self.clock {
             ClockArg::Realtime => ClockMode::Realtime,
             ClockArg::Lockstep => ClockMode::Lockstep,
@@ -652,6 +653,7 @@ pub fn start(
                 master_id: id,
                 start_mono_ns,
                 inject,
+                probes: true,
             };
             let mut out = cycle::run(&params, &b, &mut sink);
             drop(sink);
@@ -755,7 +757,7 @@ pub fn start(
     };
     let info = supervisor::RunInfo {
         clock: clock as u8,
-        controller: kind as u8,
+        controller: kind.code(),
         period_ns: cfg.cycle.period_ns,
         log_path: predicted_log,
         rt_settings,
@@ -825,7 +827,7 @@ mod tests {
         };
         let i = a.resolve(&cfg).unwrap();
         assert_eq!(
-            i.stall,
+            i.stalls[0],
             Some((300, 5 * cfg.cycle.period_ns + cfg.cycle.period_ns / 2))
         );
         assert_eq!(i.nan, Some((100, 2)));

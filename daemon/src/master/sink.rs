@@ -5,13 +5,13 @@
 //! lock-free queues drained by a normal thread running the same observer.
 
 use super::board::Board;
+use crate::inspect::csv::{TraceCsv, trace_values};
 use crate::logger::{self, Hooks, LogProducer, LoggerHandle, RunInfo};
 use crossbeam::queue::ArrayQueue;
 use rtmaster_shared::config::{Config, ControllerKind};
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
 use rtmaster_shared::record::{CycleRecord, EventRecord};
 use rtmaster_shared::rt::{RtRequest, apply};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
 use std::sync::{Arc, Mutex};
@@ -165,7 +165,7 @@ pub struct Observer {
     acc: TrackingAccumulator,
     names: Vec<String>,
     events: EventTally,
-    csv: Option<std::io::BufWriter<std::fs::File>>,
+    csv: Option<TraceCsv<std::io::BufWriter<std::fs::File>>>,
     trace_error: Option<String>,
 }
 
@@ -179,22 +179,17 @@ impl Observer {
     ) -> Observer {
         let names: Vec<String> = cfg.joint_names().map(String::from).collect();
         let mut trace_error = None;
-        let mut w = csv.and_then(|p| match std::fs::File::create(&p) {
-            Ok(f) => Some(std::io::BufWriter::new(f)),
-            Err(e) => {
-                trace_error = Some(format!("{}: {e}", p.display()));
-                None
-            }
-        });
-        if let Some(w) = w.as_mut() {
-            let _ = write!(w, "controller,cycle,t_s");
-            for n in &names {
-                for col in ["q_des_rad", "q_rad", "e_rad", "torque_nm", "gain_kgm2", "s"] {
-                    let _ = write!(w, ",{n}.{col}");
+        let w = csv.and_then(|p| {
+            match std::fs::File::create(&p)
+                .and_then(|f| TraceCsv::new(std::io::BufWriter::new(f), &names))
+            {
+                Ok(w) => Some(w),
+                Err(e) => {
+                    trace_error = Some(format!("{}: {e}", p.display()));
+                    None
                 }
             }
-            let _ = writeln!(w);
-        }
+        });
         Observer {
             board,
             kind,
@@ -226,27 +221,15 @@ impl Observer {
             return;
         }
         self.acc.push(kc, r.joints());
-        if let Some(w) = self.csv.as_mut() {
-            let _ = write!(
-                w,
-                "{},{},{:.6}",
+        if let Some(w) = self.csv.as_mut()
+            && let Err(e) = w.row(
                 self.kind.as_str(),
                 kc,
-                kc as f64 * self.period_s
-            );
-            for j in r.joints() {
-                for v in [
-                    j.q_des_rad,
-                    j.q_meas_rad,
-                    j.error_rad,
-                    j.torque_cmd_nm,
-                    j.gain_kgm2,
-                    j.sliding,
-                ] {
-                    let _ = write!(w, ",{v:e}");
-                }
-            }
-            let _ = writeln!(w);
+                kc as f64 * self.period_s,
+                r.joints().iter().map(trace_values),
+            )
+        {
+            self.trace_error.get_or_insert(e.to_string());
         }
     }
 
@@ -259,8 +242,8 @@ impl Observer {
             mut trace_error,
             ..
         } = self;
-        if let Some(mut w) = csv
-            && let Err(e) = w.flush()
+        if let Some(w) = csv
+            && let Err(e) = w.finish()
         {
             trace_error = Some(e.to_string());
         }

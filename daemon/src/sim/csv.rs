@@ -1,12 +1,13 @@
-//! `--csv`: the per-cycle trace, one row per cycle and controller.
+//! `--csv`: the per-cycle trace, one row per cycle and controller, written by the one trace writer
+//! (`inspect::csv::TraceCsv`, also used by `run`/`launch --csv` and `inspect --topic trace`).
 
 use super::SimOutcome;
+use crate::inspect::csv::{TraceCsv, trace_values};
 use rtmaster_shared::config::{Config, MAX_JOINTS};
 use rtmaster_shared::record::CycleRecord;
-use std::io::Write;
 use std::path::Path;
 
-/// The columns kept per joint: q_d, q, e (rad), τ (N·m), m (kg·m²), s (configured unit).
+/// One cycle's trace values per joint (kept in memory while the runs go on in parallel).
 #[derive(Debug, Clone, Copy)]
 pub struct TraceRow {
     pub cycle: u64,
@@ -18,14 +19,7 @@ impl TraceRow {
     pub fn from_record(r: &CycleRecord) -> TraceRow {
         let mut joints = [[0.0; 6]; MAX_JOINTS];
         for (dst, j) in joints.iter_mut().zip(r.joints()) {
-            *dst = [
-                j.q_des_rad,
-                j.q_meas_rad,
-                j.error_rad,
-                j.torque_cmd_nm,
-                j.gain_kgm2,
-                j.sliding,
-            ];
+            *dst = trace_values(j);
         }
         TraceRow {
             cycle: r.cycle,
@@ -40,31 +34,19 @@ pub fn write(
     cfg: &Config,
     results: &[(SimOutcome, Vec<TraceRow>)],
 ) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-    write!(w, "controller,cycle,t_s")?;
-    for name in cfg.joint_names() {
-        for col in ["q_des_rad", "q_rad", "e_rad", "torque_nm", "gain_kgm2", "s"] {
-            write!(w, ",{name}.{col}")?;
-        }
-    }
-    writeln!(w)?;
+    let names: Vec<&str> = cfg.joint_names().collect();
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut w = TraceCsv::new(file, &names)?;
     let period_s = cfg.period_s();
     for (outcome, rows) in results {
         for row in rows {
-            write!(
-                w,
-                "{},{},{:.6}",
+            w.row(
                 outcome.kind.as_str(),
                 row.cycle,
-                row.cycle as f64 * period_s
+                row.cycle as f64 * period_s,
+                row.joints[..row.n as usize].iter().copied(),
             )?;
-            for j in &row.joints[..row.n as usize] {
-                for v in j {
-                    write!(w, ",{v:e}")?;
-                }
-            }
-            writeln!(w)?;
         }
     }
-    w.flush()
+    w.finish().map(|_| ())
 }

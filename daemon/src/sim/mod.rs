@@ -3,6 +3,7 @@
 
 mod csv;
 mod divergence;
+mod plant;
 mod report;
 mod report_figures;
 mod run;
@@ -17,11 +18,32 @@ use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
 use std::path::PathBuf;
 use std::time::Instant;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// `--controller`: one controller (a name of `ControllerKind::ALL`), `both` (the paper's pair:
+/// ST-TDC and TDC) or `all` (every controller).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerChoice {
-    Tdc,
-    StTdc,
+    One(ControllerKind),
     Both,
+    All,
+}
+
+impl std::str::FromStr for ControllerChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "both" => Ok(ControllerChoice::Both),
+            "all" => Ok(ControllerChoice::All),
+            _ => s.parse().map(ControllerChoice::One),
+        }
+    }
+}
+
+fn controller_choice() -> impl clap::builder::TypedValueParser<Value = ControllerChoice> {
+    use clap::builder::TypedValueParser as _;
+    let mut names = ControllerKind::names().to_vec();
+    names.extend(["both", "all"]);
+    clap::builder::PossibleValuesParser::new(names)
+        .map(|s| s.parse::<ControllerChoice>().expect("a listed name"))
 }
 
 #[derive(Debug, clap::Args)]
@@ -32,7 +54,8 @@ pub struct Args {
     /// Simulated time, s (default: `cycle.duration_s`, 24 s).
     #[arg(long)]
     pub duration: Option<f64>,
-    #[arg(long, value_enum, default_value = "both")]
+    /// A controller, `both` (ST-TDC and TDC, the paper's pair) or `all`.
+    #[arg(long, value_parser = controller_choice(), default_value = "both")]
     pub controller: ControllerChoice,
     /// Scenario (default: the configuration's, `paper`).
     #[arg(long, value_enum)]
@@ -110,6 +133,13 @@ pub fn configure(args: &Args) -> Result<Config, String> {
     if let Some(f) = args.adaptation_filter_hz {
         cfg.controller.st_tdc.adaptation_filter_hz = f;
     }
+    if args.inject_gap.len() > crate::master::MAX_STALLS {
+        return Err(format!(
+            "--inject-gap given {} times: at most {} gaps per run",
+            args.inject_gap.len(),
+            crate::master::MAX_STALLS
+        ));
+    }
     cfg.validate("command line").map_err(|e| e.to_string())?;
     Ok(cfg)
 }
@@ -163,9 +193,17 @@ fn end_event(cfg: &Config, o: &SimOutcome) -> EventRecord {
 
 pub fn kinds(choice: ControllerChoice) -> Vec<ControllerKind> {
     match choice {
-        ControllerChoice::Tdc => vec![ControllerKind::Tdc],
-        ControllerChoice::StTdc => vec![ControllerKind::StTdc],
+        ControllerChoice::One(k) => vec![k],
         ControllerChoice::Both => vec![ControllerKind::StTdc, ControllerKind::Tdc],
+        ControllerChoice::All => {
+            let mut v = vec![ControllerKind::StTdc, ControllerKind::Tdc];
+            let rest: Vec<_> = ControllerKind::ALL
+                .into_iter()
+                .filter(|k| !v.contains(k))
+                .collect();
+            v.extend(rest);
+            v
+        }
     }
 }
 

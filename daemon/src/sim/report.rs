@@ -13,10 +13,7 @@ pub const PAPER_ST_TDC: [(f64, f64); 3] = [(0.414, 2.522), (0.522, 2.182), (0.37
 pub const PAPER_TDC: [(f64, f64); 3] = [(1.157, 2.082), (0.715, 1.670), (0.967, 1.915)];
 
 fn title(kind: ControllerKind) -> &'static str {
-    match kind {
-        ControllerKind::Tdc => "TDC (eq. 9/12, constant M̄)",
-        ControllerKind::StTdc => "ST-TDC (eq. 12 + gain law 18)",
-    }
+    kind.title()
 }
 
 pub fn header(cfg: &Config) -> String {
@@ -211,7 +208,8 @@ pub fn write_report(base: &Config, dir: &Path) -> Result<(), String> {
 /// `dir`, and returns every file written.
 pub fn report_files(base: &Config, dir: &Path) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
-    let runs_per_table = 1 + readings().len();
+    // TDC, PD + gravity compensation, then ST-TDC in each reading.
+    let runs_per_table = 2 + readings().len();
     let mut progress = Progress::new(
         SCENARIOS.len() * DURATIONS_S.len() * runs_per_table
             + DURATIONS_S.len() * DELAYS_US.len() * 3
@@ -234,6 +232,11 @@ pub fn report_files(base: &Config, dir: &Path) -> Result<Vec<PathBuf>, String> {
             progress.step(&part, "TDC");
             let tdc = simulate(&cfg, ControllerKind::Tdc, &check, &mut |_| {});
             let mut rows = vec![("TDC".to_string(), tdc)];
+            progress.step(&part, ControllerKind::PdGravity.label());
+            rows.push((
+                ControllerKind::PdGravity.title().to_string(),
+                simulate(&cfg, ControllerKind::PdGravity, &check, &mut |_| {}),
+            ));
             for (label, unit, filter, ceiling) in readings() {
                 let mut c = cfg.clone();
                 c.controller.st_tdc.sliding_unit = unit;

@@ -1,20 +1,23 @@
-//! One closed-loop run in one process: the controller at the cycle rate on encoder counts only, torque
-//! held over each period, the exact coupled leg model integrated at the sub-step.
+//! One closed-loop run in one process: the master's own loop (`Master`, daemon/src/master/cycle.rs:
+//! start-up walk, WKC judgement, control, shutdown) over the in-process bus (`plant.rs`: the drives
+//! and the exact coupled leg model integrated at the sub-step), in virtual time.
 //!
-//! The arithmetic is the one the joint emulators do in lockstep (same integrator calls, same torque
-//! quantisation), so `launch --clock lockstep` reproduces it bit for bit.
+//! It is `launch --clock lockstep` without the processes: the same loop, the same drive logic, the
+//! same integrator calls and torque quantisation, so the two agree bit for bit.
 
 use super::divergence::{Divergence, DivergenceCheck};
-use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG, MAX_JOINTS};
-use rtmaster_shared::control::{ControllerBank, Sample};
+use super::plant::InProcessBus;
+use crate::master::board::{Board, identity};
+use crate::master::{Injections, LogSink, MAX_STALLS, Master, RunParams};
+use rtmaster_shared::bus::ClockMode;
+use rtmaster_shared::config::{Config, ControllerKind, MAX_LEGS};
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
-use rtmaster_shared::model::{Encoder, LegIntegrator, LegState};
-use rtmaster_shared::record::{CycleRecord, WkcVerdict};
+use rtmaster_shared::model::LegState;
+use rtmaster_shared::record::{CycleRecord, EventRecord};
+use std::sync::atomic::Ordering::Relaxed;
 
-/// AL state code of OP and the CiA 402 statusword of "operation enabled": what every joint of an
-/// undisturbed simulation reports.
-const AL_STATE_OP: u8 = 8;
-const STATUSWORD_OPERATION_ENABLED: u16 = 0x0027;
+/// The session nonce of every simulated run (any non-zero value: the run is alone on its bus).
+const SIM_MASTER_ID: u64 = 1;
 
 #[derive(Debug, Clone)]
 pub struct SimOutcome {
@@ -51,19 +54,14 @@ pub fn simulate_with_delay(
 }
 
 /// A stretch of `periods` cycles from control cycle `at` in which the master does not run while
-/// the leg's physics does: what a realtime stall of the master does. The drives hold the last
+/// the leg's physics does: what a realtime stall of the master does (the master's stall injection
+/// in virtual time; at most `MAX_STALLS` per run). The drives hold the last
 /// torque; when the master runs again (at `at + periods`) the sample in hand is the one latched at
 /// t_at, and the next one spans the whole gap.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Gap {
     pub at: u64,
     pub periods: u64,
-}
-
-impl Gap {
-    fn covers(&self, k: u64) -> bool {
-        k >= self.at && k - self.at < self.periods
-    }
 }
 
 /// How a simulated run departs from the ideal bus.
@@ -75,6 +73,42 @@ pub struct SimOptions<'a> {
     pub gaps: &'a [Gap],
 }
 
+/// The control cycles' records, numbered from control cycle 0 as `sim` has always logged them,
+/// into Table 1 and the caller's hook. Start-up and shutdown cycles stay inside the run.
+struct ControlCycles<'a> {
+    board: &'a Board,
+    period_ns: u64,
+    total: u64,
+    acc: TrackingAccumulator,
+    hook: &'a mut dyn FnMut(&CycleRecord),
+}
+
+impl LogSink for ControlCycles<'_> {
+    fn push_cycle(&mut self, r: &CycleRecord) -> bool {
+        let k0 = match self.board.control_start.load(Relaxed) {
+            0 => return true,
+            s => s - 1,
+        };
+        let Some(kc) = r.cycle.checked_sub(k0).filter(|&kc| kc < self.total) else {
+            return true;
+        };
+        let mut rec = *r;
+        rec.cycle = kc;
+        rec.scheduled_ns = kc * self.period_ns;
+        // Virtual time: the host's own timing is no part of the result.
+        rec.compute_ns = 0;
+        rec.round_trip_ns = 0;
+        rec.wake_latency_ns = 0;
+        self.acc.push(kc, rec.joints());
+        (self.hook)(&rec);
+        true
+    }
+
+    fn push_event(&mut self, _e: &EventRecord) -> bool {
+        true
+    }
+}
+
 pub fn simulate_with(
     cfg: &Config,
     kind: ControllerKind,
@@ -83,93 +117,68 @@ pub fn simulate_with(
     sink: &mut dyn FnMut(&CycleRecord),
 ) -> SimOutcome {
     let n = cfg.joint_count();
-    let legs = cfg.legs.len();
-    let integrator = LegIntegrator::from_config(cfg);
-    let substeps = integrator.substeps_per_period();
-    let encoders: Vec<Encoder> = (0..n).map(|j| Encoder::for_joint(cfg, j)).collect();
-    let mut states = vec![LegState::at_rest([0.0; JOINTS_PER_LEG]); legs];
-    let mut bank = ControllerBank::new(cfg, kind);
-    let mut acc = TrackingAccumulator::new(cfg.period_s(), n);
-    let mut record = CycleRecord {
-        wkc_answered: n as u16,
-        wkc_expected: n as u16,
-        wkc_verdict: WkcVerdict::Complete as u8,
-        controller: kind as u8,
-        joint_count: n as u8,
-        ..CycleRecord::default()
-    };
-    let mut samples = [None::<Sample>; MAX_JOINTS];
-    let mut torque = [0.0f64; MAX_JOINTS];
-    let mut previous = [0.0f64; MAX_JOINTS];
-    let delay = opts.delay_substeps.min(substeps);
-    let mut divergence = None;
+    let legs = cfg.legs.len().min(MAX_LEGS);
     let total = cfg.cycle_count();
-    let mut ran_last_cycle = true;
-    let mut skipped = 0u64;
-    let mut k = 0;
-    while k < total {
-        if ran_last_cycle {
-            // The reply to frame k−1 latched the encoders at t_k.
-            for (j, enc) in encoders.iter().enumerate() {
-                let q = states[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG].q_rad;
-                samples[j] = Some(Sample {
-                    counts: enc.counts(q),
-                    latch_k: k,
-                });
-            }
-        }
-        if opts.gaps.iter().any(|g| g.covers(k)) {
-            // The master sleeps through t_k: no frame, the drives hold their torque.
-            for (leg, state) in states.iter_mut().enumerate() {
-                let t: [f64; JOINTS_PER_LEG] =
-                    std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
-                integrator.step(state, &t, substeps);
-            }
-            previous = torque;
-            ran_last_cycle = false;
-            skipped += 1;
-            k += 1;
-            continue;
-        }
-        ran_last_cycle = true;
-        let fault = bank.step_latched(k, &samples[..n], &mut torque[..n], &mut record.joints[..n]);
-        record.cycle = k;
-        record.scheduled_ns = k * cfg.cycle.period_ns;
-        record.missed_deadlines_total = skipped;
-        for j in &mut record.joints[..n] {
-            j.torque_actual_nm = j.torque_cmd_nm;
-            j.al_state = AL_STATE_OP;
-            j.statusword = STATUSWORD_OPERATION_ENABLED;
-            j.reply_ok = 1;
-        }
-        acc.push(k, &record.joints[..n]);
-        sink(&record);
-        if let Err(f) = fault {
-            divergence = Some(Divergence::from_fault(cfg, k, &f));
-            break;
-        }
-        if let Some(d) = check.check(cfg, k, &states, &record.joints[..n], &integrator.model) {
-            divergence = Some(d);
-            break;
-        }
-        for (leg, state) in states.iter_mut().enumerate() {
-            let t: [f64; JOINTS_PER_LEG] =
-                std::array::from_fn(|i| torque[leg * JOINTS_PER_LEG + i]);
-            if delay > 0 {
-                let old: [f64; JOINTS_PER_LEG] =
-                    std::array::from_fn(|i| previous[leg * JOINTS_PER_LEG + i]);
-                integrator.step(state, &old, delay);
-            }
-            integrator.step(state, &t, substeps - delay);
-        }
-        previous = torque;
-        k += 1;
+    let board = Board::default();
+    // No mailbox in process: every joint is the one the configuration describes.
+    for j in 0..n {
+        board.joints[j].identity.store(identity::OK, Relaxed);
     }
+    let mut inject = Injections::default();
+    let mut gaps = opts.gaps.to_vec();
+    gaps.sort_by_key(|g| g.at);
+    for (slot, g) in inject.stalls.iter_mut().zip(gaps.iter().take(MAX_STALLS)) {
+        *slot = Some((g.at, g.periods * cfg.cycle.period_ns));
+    }
+    let params = RunParams {
+        cfg: cfg.clone(),
+        kind,
+        clock: ClockMode::Lockstep,
+        master_id: SIM_MASTER_ID,
+        start_mono_ns: 0,
+        inject,
+        probes: false,
+    };
+    let mut records = ControlCycles {
+        board: &board,
+        period_ns: cfg.cycle.period_ns,
+        total,
+        acc: TrackingAccumulator::new(cfg.period_s(), n),
+        hook: sink,
+    };
+    let bus = InProcessBus::new(cfg, opts.delay_substeps);
+    let mut m = Master::new(&params, &board, &mut records, bus);
+    let mut divergence = None;
+    let mut cycles_run = 0;
+    loop {
+        let more = m.cycle();
+        if let Some(kc) = m.control_cycle().filter(|&kc| kc < total) {
+            cycles_run = kc + 1;
+            if let Some(f) = m.fault() {
+                divergence = Some(Divergence::from_fault(cfg, kc, &f));
+            } else {
+                let mut states = [LegState::default(); MAX_LEGS];
+                for (s, leg) in states.iter_mut().zip(m.bus().legs()) {
+                    *s = *leg.state();
+                }
+                let model = &m.bus().integrator().model;
+                divergence = check.check(cfg, kc, &states[..legs], &m.record().joints[..n], model);
+            }
+            if divergence.is_some() {
+                cycles_run = kc;
+                break;
+            }
+        }
+        if !more {
+            break;
+        }
+    }
+    drop(m);
     let names: Vec<&str> = cfg.joint_names().collect();
     SimOutcome {
         kind,
-        table: acc.finish(&names),
+        table: records.acc.finish(&names),
         divergence,
-        cycles_run: k.min(total),
+        cycles_run: cycles_run.min(total),
     }
 }

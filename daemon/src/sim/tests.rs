@@ -250,3 +250,62 @@ fn a_gap_leaves_no_records_and_uses_the_sample_latched_before_it() {
     assert_eq!(r.joints[0].q_des_rad, tr.sample(1.5).q_rad);
     assert_eq!(r.missed_deadlines_total, 5);
 }
+
+/// `sim` runs the master's own loop over the in-process bus (docs/design.md, "In-process
+/// transport"). Its tables equal the ones `sim` printed before, when it had a loop of its own:
+/// recorded with that build's `rtmaster sim --json` (testdata/recorded_tables.json, commands in
+/// its `command` fields), compared here number for number.
+#[test]
+fn sim_over_the_master_equals_the_recorded_tables() {
+    let recorded: serde_json::Value =
+        serde_json::from_str(include_str!("testdata/recorded_tables.json")).unwrap();
+    for case in recorded["cases"].as_array().unwrap() {
+        let name = case["name"].as_str().unwrap();
+        let mut cfg = Config::default_config();
+        let mut gaps = Vec::new();
+        let mut delay_us = 0.0;
+        match name {
+            "paper-24s" => {}
+            "upright-3s" => {
+                cfg = cfg.with_scenario(rtmaster_shared::config::ScenarioName::Upright);
+                cfg.cycle.duration_s = 3.0;
+            }
+            "gaps-delay-6s" => {
+                cfg.cycle.duration_s = 6.0;
+                gaps = vec![
+                    Gap {
+                        at: 1500,
+                        periods: 8,
+                    },
+                    Gap {
+                        at: 4000,
+                        periods: 3,
+                    },
+                ];
+                delay_us = 100.0;
+            }
+            "no-ceiling-delay-diverges" => {
+                cfg.cycle.duration_s = 15.0;
+                cfg.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
+                delay_us = 250.0;
+            }
+            other => panic!("unknown recorded case {other}"),
+        }
+        let delay_substeps = (delay_us * 1e3 / cfg.model.substep_ns as f64).round() as u32;
+        let out = &case["output"];
+        for (kind_name, expected) in out["controllers"].as_object().unwrap() {
+            let kind: ControllerKind = kind_name.parse().unwrap();
+            let opts = SimOptions {
+                delay_substeps,
+                gaps: &gaps,
+            };
+            let o = simulate_with(&cfg, kind, &DivergenceCheck::default(), &opts, &mut |_| {});
+            let got = report::json(&cfg, &[&o], 0.0);
+            // Both sides printed by serde_json from an f64 and parsed back the same way: equal
+            // values mean equal f64.
+            let got: serde_json::Value =
+                serde_json::from_str(&got["controllers"][kind_name].to_string()).unwrap();
+            assert_eq!(&got, expected, "{name}, {kind_name}");
+        }
+    }
+}

@@ -12,10 +12,7 @@ use rtmaster_shared::config::{Config, ControllerKind, JOINTS_PER_LEG};
 use std::path::{Path, PathBuf};
 
 fn title(kind: ControllerKind) -> &'static str {
-    match kind {
-        ControllerKind::Tdc => "TDC",
-        ControllerKind::StTdc => "ST-TDC",
-    }
+    kind.label()
 }
 
 /// RMS after 0.5 s of joint `j`, `None` if the run diverged.

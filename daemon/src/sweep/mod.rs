@@ -19,21 +19,6 @@ use crate::sim::ScenarioArg;
 use rtmaster_shared::config::{Config, ControllerKind};
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ControllerArg {
-    Tdc,
-    StTdc,
-}
-
-impl From<ControllerArg> for ControllerKind {
-    fn from(c: ControllerArg) -> Self {
-        match c {
-            ControllerArg::Tdc => ControllerKind::Tdc,
-            ControllerArg::StTdc => ControllerKind::StTdc,
-        }
-    }
-}
-
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// An axis: KEY=FROM:TO:STEP (inclusive), KEY=V1,V2,… or KEY=V (a fixed override). KEY is a
@@ -43,8 +28,8 @@ pub struct Args {
     #[arg(long, value_name = "KEY=SPEC")]
     pub vary: Vec<String>,
     /// Controllers to run in every cell.
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [ControllerArg::Tdc, ControllerArg::StTdc])]
-    pub controllers: Vec<ControllerArg>,
+    #[arg(long, value_parser = crate::master::controller_arg(), value_delimiter = ',', default_values = ["tdc", "st-tdc"])]
+    pub controllers: Vec<ControllerKind>,
     /// Simulated time of every cell, s (default: `cycle.duration_s`, 24 s).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -181,8 +166,8 @@ pub fn main(args: Args) -> Result<(), String> {
     let kinds: Vec<ControllerKind> = {
         let mut k: Vec<ControllerKind> = Vec::new();
         for &c in &args.controllers {
-            if !k.contains(&c.into()) {
-                k.push(c.into());
+            if !k.contains(&c) {
+                k.push(c);
             }
         }
         k

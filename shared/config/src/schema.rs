@@ -115,19 +115,84 @@ pub struct TrajectoryConfig {
     pub move_duration_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// The controllers rtmaster runs: the one list every command line, log code and report reads
+/// (`ALL`, `as_str`, `title`, `code`). Adding a controller adds a variant here, its settings
+/// table below, and its law in `shared/control/src/control/` (docs/design.md, "Controller seam").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
+    /// Time-delay control, paper eq. (9)/(12), constant M̄.
     Tdc,
+    /// Self-tuning TDC, paper eq. (12) with the gain law (18).
     StTdc,
+    /// PD with gravity compensation from the nominal model (docs/design.md, eq. (G1)): the
+    /// conventional baseline the two time-delay laws are compared with.
+    PdGravity,
 }
 
 impl ControllerKind {
+    /// Every controller, in the order reports list them.
+    pub const ALL: [ControllerKind; 3] = [
+        ControllerKind::Tdc,
+        ControllerKind::StTdc,
+        ControllerKind::PdGravity,
+    ];
+
+    /// The name on the command line, in the configuration and in the log.
     pub fn as_str(self) -> &'static str {
         match self {
             ControllerKind::Tdc => "tdc",
             ControllerKind::StTdc => "st-tdc",
+            ControllerKind::PdGravity => "pd-gravity",
         }
+    }
+
+    /// The short name figures and tables use.
+    pub fn label(self) -> &'static str {
+        match self {
+            ControllerKind::Tdc => "TDC",
+            ControllerKind::StTdc => "ST-TDC",
+            ControllerKind::PdGravity => "PD+G",
+        }
+    }
+
+    /// The name with the equations it implements, for report headings.
+    pub fn title(self) -> &'static str {
+        match self {
+            ControllerKind::Tdc => "TDC (eq. 9/12, constant M̄)",
+            ControllerKind::StTdc => "ST-TDC (eq. 12 + gain law 18)",
+            ControllerKind::PdGravity => "PD + gravity compensation (eq. G1)",
+        }
+    }
+
+    /// The code a cycle record carries (`CycleRecord::controller`).
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The controller of a record's code (None: a code this build does not know).
+    pub fn from_code(code: u8) -> Option<ControllerKind> {
+        ControllerKind::ALL.into_iter().find(|k| k.code() == code)
+    }
+
+    /// Every name, for command-line help and errors.
+    pub fn names() -> [&'static str; 3] {
+        ControllerKind::ALL.map(ControllerKind::as_str)
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ControllerKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown controller {s:?} (known: {})",
+                    ControllerKind::names().join(", ")
+                )
+            })
     }
 }
 
@@ -141,6 +206,17 @@ pub struct ControllerConfig {
     pub reentry_s: f64,
     pub tdc: TdcConfig,
     pub st_tdc: StTdcConfig,
+    pub pd_gravity: PdGravityConfig,
+}
+
+/// PD + gravity compensation, docs/design.md eq. (G1): τ = K_p e + K_d ė + ĝ(q).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdGravityConfig {
+    /// K_p per joint (hip, knee, ankle), N·m/rad.
+    pub kp_nm_per_rad: [f64; JOINTS_PER_LEG],
+    /// K_d per joint, N·m·s/rad.
+    pub kd_nms_per_rad: [f64; JOINTS_PER_LEG],
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -425,6 +425,19 @@ impl Config {
                 ));
             }
         }
+        let pd = &self.controller.pd_gravity;
+        for i in 0..JOINTS_PER_LEG {
+            positive(
+                f,
+                &format!("controller.pd_gravity.kp_nm_per_rad[{i}]"),
+                pd.kp_nm_per_rad[i],
+            )?;
+            non_negative(
+                f,
+                &format!("controller.pd_gravity.kd_nms_per_rad[{i}]"),
+                pd.kd_nms_per_rad[i],
+            )?;
+        }
         // [bus]
         check_service_prefix(f, "bus.service_prefix", &self.bus.service_prefix)?;
         let silence = self.bus.lost_after_silence_ms;

@@ -314,3 +314,112 @@ fn reentry_starts_from_where_the_joint_stands() {
     assert!(diag[0].error_rad > 0.17);
     assert!(torque[0].abs() > 1.0, "{} N·m", torque[0]);
 }
+
+/// PD + gravity compensation, eq. (G1): a leg standing still on its setpoint gets exactly the
+/// gravity torque, and that torque is the gradient of the leg's potential energy (an independent
+/// derivation: central differences of `energy_j` at rest); an error adds K_p·e, a velocity K_d·ė.
+#[test]
+fn pd_gravity_holds_a_still_leg_with_the_gradient_of_its_potential() {
+    use crate::model::LegDynamics;
+    use nalgebra::Vector3;
+    let mut cfg = Config::default_config();
+    cfg = cfg.with_scenario(crate::config::ScenarioName::Upright);
+    let dynamics = LegDynamics::from_config(&cfg);
+    let q = [0.3, -0.4, 0.2];
+    let mut pd = PdGravity::new(&cfg);
+    let input = |q_rad: f64, q_des: f64| JointInput {
+        setpoint: Setpoint {
+            q_rad: q_des,
+            qd_rad_s: 0.0,
+            qdd_rad_s2: 0.0,
+        },
+        qdd_ff_rad_s2: 0.0,
+        q_rad,
+        gap: 1,
+    };
+    let n = cfg.joint_count();
+    let mut inputs = [None; MAX_JOINTS];
+    for s in 0..3 {
+        inputs[s] = Some(input(q[s], q[s]));
+    }
+    let mut out = [LawOutput::default(); MAX_JOINTS];
+    pd.update(&inputs[..n], &mut out[..n]);
+    let h = 1e-6;
+    for s in 0..3 {
+        let mut plus = Vector3::from(q);
+        let mut minus = Vector3::from(q);
+        plus[s] += h;
+        minus[s] -= h;
+        let zero = Vector3::zeros();
+        let grad = (dynamics.energy_j(&plus, &zero) - dynamics.energy_j(&minus, &zero)) / (2.0 * h);
+        assert!(
+            (out[s].torque_nm - grad).abs() < 1e-6 * grad.abs().max(1.0),
+            "joint {s}: {} N·m against dV/dq {grad}",
+            out[s].torque_nm
+        );
+        assert!(grad.abs() > 0.01, "gravity acts on joint {s}: {grad}");
+    }
+    // One period later the hip is 0.01 rad below its setpoint, having moved 0.001 rad.
+    let g0 = out[0].torque_nm;
+    let kp = cfg.controller.pd_gravity.kp_nm_per_rad[0];
+    let kd = cfg.controller.pd_gravity.kd_nms_per_rad[0];
+    inputs[0] = Some(input(q[0] + 0.001, q[0] + 0.011));
+    pd.update(&inputs[..n], &mut out[..n]);
+    let g1 = dynamics.gravity(&Vector3::new(q[0] + 0.001, q[1], q[2]))[0];
+    let expected = kp * 0.01 + kd * (-0.001 / L) + g1;
+    assert!(
+        (out[0].torque_nm - expected).abs() < 1e-9,
+        "{} vs {expected}",
+        out[0].torque_nm
+    );
+    assert!(g1 != g0);
+}
+
+/// The seam: every kind builds, and a controller the bank drives holds a joint without a fresh
+/// sample at the torque it applied last.
+#[test]
+fn every_controller_kind_builds_and_holds_without_a_fresh_sample() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    for kind in ControllerKind::ALL {
+        let mut bank = ControllerBank::new(&cfg, kind);
+        let mut torque = [0.0; MAX_JOINTS];
+        let mut diag = [JointCycle::default(); MAX_JOINTS];
+        let s = |k| {
+            Some(Sample {
+                counts: -2000,
+                latch_k: k,
+            })
+        };
+        bank.step_latched(
+            0,
+            &[s(0); MAX_JOINTS][..n],
+            &mut torque[..n],
+            &mut diag[..n],
+        )
+        .unwrap();
+        bank.step_latched(
+            1,
+            &[s(1); MAX_JOINTS][..n],
+            &mut torque[..n],
+            &mut diag[..n],
+        )
+        .unwrap();
+        let applied = torque;
+        assert!(
+            applied[..n].iter().all(|t| t.is_finite() && *t != 0.0),
+            "{kind:?}: {applied:?}"
+        );
+        // The same sample again: stale, so held.
+        bank.step_latched(
+            2,
+            &[s(1); MAX_JOINTS][..n],
+            &mut torque[..n],
+            &mut diag[..n],
+        )
+        .unwrap();
+        assert_eq!(torque[..n], applied[..n], "{kind:?}");
+        assert_eq!(kind.as_str().parse::<ControllerKind>(), Ok(kind));
+        assert_eq!(ControllerKind::from_code(kind.code()), Some(kind));
+    }
+}

@@ -107,7 +107,7 @@ pub struct CycleRecord {
     pub wkc_answered: u16,
     pub wkc_expected: u16,
     pub wkc_verdict: u8,
-    /// `ControllerKind` as 0 = tdc, 1 = st-tdc.
+    /// `ControllerKind::code()` (shared/config/src/schema.rs): 0 tdc, 1 st-tdc, 2 pd-gravity.
     pub controller: u8,
     pub joint_count: u8,
     pub _pad: u8,
