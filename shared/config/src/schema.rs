@@ -303,6 +303,15 @@ pub struct RealtimeConfig {
     /// files written before it keep working.
     #[serde(default = "default_cpu_latency_limit_us")]
     pub cpu_latency_limit_us: i64,
+    /// The master's RT thread wakes this long before each deadline and reads the clock until it
+    /// comes (`rtmaster_iceoryx2::wait::sleep_until_then_spin`), µs; 0 sleeps to the deadline
+    /// itself. Costs this much CPU per cycle on `master_cpu`. Optional like the key above.
+    #[serde(default = "default_wake_spin_us")]
+    pub wake_spin_us: u64,
+}
+
+fn default_wake_spin_us() -> u64 {
+    0
 }
 
 fn default_cpu_latency_limit_us() -> i64 {

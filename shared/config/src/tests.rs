@@ -203,3 +203,27 @@ fn the_command_line_prefix_obeys_the_config_rule() {
         assert_eq!(c.bus.service_prefix, "bench-2", "unchanged");
     }
 }
+
+#[test]
+fn realtime_wake_settings_are_bounded_and_optional() {
+    let e = with(|t| t.replace("wake_spin_us = 0 ", "wake_spin_us = 1000 ")).unwrap_err();
+    assert!(e.to_string().contains("realtime.wake_spin_us"), "{e}");
+    let e =
+        with(|t| t.replace("cpu_latency_limit_us = 0 ", "cpu_latency_limit_us = -2 ")).unwrap_err();
+    assert!(
+        e.to_string().contains("realtime.cpu_latency_limit_us"),
+        "{e}"
+    );
+    // Configuration files written before the two keys existed still load, with the defaults.
+    let old = with(|t| {
+        t.lines()
+            .filter(|l| !l.starts_with("wake_spin_us") && !l.starts_with("cpu_latency_limit_us"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    })
+    .expect("a file without the optional keys");
+    assert_eq!(
+        (old.realtime.cpu_latency_limit_us, old.realtime.wake_spin_us),
+        (0, 0)
+    );
+}

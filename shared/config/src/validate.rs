@@ -510,6 +510,14 @@ impl Config {
                 "must be -1 (no request) or a limit in [0, 2147483647] µs",
             ));
         }
+        if self.realtime.wake_spin_us * 1000 >= self.cycle.period_ns {
+            return Err(ConfigError::invalid(
+                f,
+                "realtime.wake_spin_us",
+                self.realtime.wake_spin_us,
+                "must be shorter than the period (cycle.period_ns)",
+            ));
+        }
         // [log]
         if self.log.dir.is_empty() {
             return Err(ConfigError::invalid(

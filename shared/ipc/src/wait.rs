@@ -36,6 +36,27 @@ pub fn sleep_until(deadline_ns: u64) -> bool {
     rc == 0
 }
 
+/// Sleep until `spin_ns` before `deadline_ns`, then read the clock until the deadline.
+///
+/// Why: on this project's VMs a timer interrupt reaches the guest 10–35 µs after its expiry, and a
+/// few times per minute several ms late (docs/performance.md). A thread that is already running
+/// when the deadline comes needs no interrupt: reading the vDSO clock is not a system call, so the
+/// cyclic path keeps its one `clock_nanosleep`. The cost is `spin_ns` of CPU per cycle on the RT
+/// CPU. `spin_ns == 0` is a plain [`sleep_until`]. Returns false if the sleep was interrupted by a
+/// signal (the spin is then skipped, so a stop request is still seen at once).
+pub fn sleep_until_then_spin(deadline_ns: u64, spin_ns: u64) -> bool {
+    if spin_ns == 0 {
+        return sleep_until(deadline_ns);
+    }
+    if !sleep_until(deadline_ns.saturating_sub(spin_ns)) {
+        return false;
+    }
+    while monotonic_ns() < deadline_ns {
+        std::hint::spin_loop();
+    }
+    true
+}
+
 /// Outcome of waiting on a descriptor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FdWait {
@@ -58,5 +79,26 @@ pub fn wait_readable(fd: i32, timeout_ns: u64) -> FdWait {
         0 => FdWait::TimedOut,
         n if n > 0 => FdWait::Ready,
         _ => FdWait::Interrupted,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whatever the spin, the call never returns before the deadline (the property the cycle's
+    /// timing rests on), and a deadline already passed returns at once.
+    #[test]
+    fn sleeping_then_spinning_never_returns_before_the_deadline() {
+        for spin_ns in [0, 50_000, 2_000_000] {
+            let deadline = monotonic_ns() + 1_000_000;
+            assert!(sleep_until_then_spin(deadline, spin_ns));
+            assert!(
+                monotonic_ns() >= deadline,
+                "spin {spin_ns} ns returned early"
+            );
+        }
+        let passed = monotonic_ns().saturating_sub(5_000_000);
+        assert!(sleep_until_then_spin(passed, 200_000));
     }
 }
