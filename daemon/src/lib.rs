@@ -2,5 +2,6 @@
 //! the system tests (which need the producer in-process to count allocations and stall the logger).
 
 pub mod inspect;
+pub mod live;
 pub mod logger;
 pub mod plot;

@@ -137,7 +137,11 @@ fn recover_refuses_every_output_that_is_its_input() {
         );
     }
     assert!(!session.join("s_7.mcap").exists());
-    let entries: Vec<_> = std::fs::read_dir(&session).unwrap().flatten().collect();
+    let entries: Vec<_> = std::fs::read_dir(&session)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name() != "metadata.yaml")
+        .collect();
     assert_eq!(entries.len(), 1, "nothing left beside the log: {entries:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

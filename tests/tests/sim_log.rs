@@ -57,10 +57,9 @@ fn sim_log_is_complete_decodes_in_python_and_inspect_equals_sim() {
 
     let file = std::fs::read_dir(&session)
         .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
     python_reader_check(&file, &dir.join("csv"), 24_000, 0);
     std::fs::remove_dir_all(&dir).ok();
 }

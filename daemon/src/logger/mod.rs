@@ -27,8 +27,10 @@
 //! `rtmaster` metadata record and the configuration as attachment `config.toml`, and ends with
 //! a `rtmaster_end` metadata record.
 
+pub mod bag;
 mod events;
 pub mod files;
+mod joints;
 mod producer;
 pub mod salvage;
 pub mod selftest;
@@ -180,9 +182,14 @@ impl LoggerHandle {
 }
 
 /// Creates `<dir>/<session>/` (0700) and the first file (0600) and the queues (sized from
-/// `cfg.log.queue_capacity_cycles`), then starts the logger thread.
+/// `cfg.log.queue_capacity_cycles`), then starts the logger thread. Without the live view
+/// whatever `live.enabled` says: this is the entry of `sim` and `log-selftest`, which run faster
+/// than real time (and `sim --controller both` logs two sessions at once); `run` and `launch`
+/// serve it through [`start_with`].
 pub fn start(cfg: &Config, dir: &Path, info: RunInfo) -> io::Result<(LogProducer, LoggerHandle)> {
-    start_with(cfg, dir, info, Hooks::default())
+    let mut cfg = cfg.clone();
+    cfg.live.enabled = false;
+    start_with(&cfg, dir, info, Hooks::default())
 }
 
 /// As [`start`], with `before_drain` run by the logger thread before every drain pass: tests use
@@ -219,6 +226,22 @@ pub fn start_with(
         EVENT_QUEUE_CAPACITY,
     ));
     let shared = Arc::new(Shared::default());
+    // Bound now, so a taken port refuses the start with the key's name.
+    let live = if cfg.live.enabled {
+        let (server, feed) =
+            crate::live::start(&cfg.live, &info.session, &info.metadata(), info.period_ns)
+                .map_err(|e| {
+                    files::remove_created_dirs(&created_dirs);
+                    io::Error::other(e)
+                })?;
+        eprintln!(
+            "rtmaster: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket; docs/live.md)",
+            server.local_addr
+        );
+        Some((server, feed))
+    } else {
+        None
+    };
     let (q, sh) = (queues.clone(), shared.clone());
     // The thread creates the first file itself, like every later one: a file's buffers then
     // always come from the logger thread's malloc arena and are reused at rotation. Created on
@@ -252,7 +275,7 @@ pub fn start_with(
                     return Err(e);
                 }
             };
-            Logger::new(settings, info, config_toml, q, sh, first).run(hooks)
+            Logger::new(settings, info, config_toml, q, sh, first, live).run(hooks)
         })
         .inspect_err(|_| files::remove_created_dirs(&created_dirs))?;
     match created_rx.recv() {

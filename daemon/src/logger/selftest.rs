@@ -84,6 +84,8 @@ pub fn synthetic_record(k: u64, period_ns: u64, joint_count: usize) -> CycleReco
             al_state: 8,
             reply_ok: 1,
             consecutive_misses: 0,
+            error_code: 0,
+            rejected_frames: 0,
         };
     }
     rec

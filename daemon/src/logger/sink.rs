@@ -2,9 +2,10 @@
 //! and finished with its result checked.
 
 use super::RunInfo;
+use super::bag::FileCounts;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
-use rtmaster_shared::cdr::schema::{self, MessageType, topic};
+use rtmaster_shared::cdr::schema::{self, MessageType};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -63,21 +64,14 @@ impl Seek for CountingFile {
     }
 }
 
-/// Channel ids of the five topics.
-#[derive(Debug, Clone, Copy)]
-pub struct Channels {
-    pub joint_states: u16,
-    pub controller_state: u16,
-    pub cycle_timing: u16,
-    pub diagnostics: u16,
-    pub rosout: u16,
-}
-
 pub struct McapFile {
     writer: Writer<CountingFile>,
     pub path: PathBuf,
     size: Arc<AtomicU64>,
-    pub channels: Channels,
+    /// Channel id of each topic of [`schema::LOGGED`], by its [`schema::index`].
+    channel_ids: [u16; schema::LOGGED.len()],
+    /// Messages per topic and their time span, for the session's `metadata.yaml`.
+    pub counts: FileCounts,
     /// Record time (ns since run start) of the first cycle written here, for time rotation.
     pub first_record_ns: Option<u64>,
     pub messages: u64,
@@ -199,13 +193,10 @@ impl McapFile {
                 .add_channel(sid, name, schema::MESSAGE_ENCODING, &meta)
                 .map_err(|e| err(&path, "add channel", e))
         };
-        let channels = Channels {
-            joint_states: channel(&schema::JOINT_STATE, topic::JOINT_STATES)?,
-            controller_state: channel(&schema::CONTROLLER_STATE, topic::CONTROLLER_STATE)?,
-            cycle_timing: channel(&schema::CYCLE_TIMING, topic::CYCLE_TIMING)?,
-            diagnostics: channel(&schema::DIAGNOSTIC_ARRAY, topic::DIAGNOSTICS)?,
-            rosout: channel(&schema::LOG, topic::ROSOUT)?,
-        };
+        let mut channel_ids = [0; schema::LOGGED.len()];
+        for (id, (topic, t)) in channel_ids.iter_mut().zip(schema::LOGGED) {
+            *id = channel(t, topic)?;
+        }
         let mut metadata = info.metadata();
         metadata.insert("file_index".into(), file_index.to_string());
         writer
@@ -228,24 +219,27 @@ impl McapFile {
             writer,
             path,
             size,
-            channels,
+            channel_ids,
+            counts: FileCounts::default(),
             first_record_ns: None,
             messages: 0,
         })
     }
 
+    /// One message on topic `topic` (a [`schema::index`]).
     pub fn write(
         &mut self,
-        channel_id: u16,
+        topic: usize,
         sequence: u32,
         stamp_ns: u64,
         data: &[u8],
     ) -> Result<(), String> {
         self.messages += 1;
+        self.counts.count(topic, stamp_ns);
         self.writer
             .write_to_known_channel(
                 &MessageHeader {
-                    channel_id,
+                    channel_id: self.channel_ids[topic],
                     sequence,
                     log_time: stamp_ns,
                     publish_time: stamp_ns,

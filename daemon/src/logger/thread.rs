@@ -5,13 +5,17 @@
 //! queued since, writes it, flushes. Any write error ends writing for good with an alarm; the
 //! queues then fill and the producer counts drops, but never waits.
 
+use super::bag::{self, FileCounts};
 use super::events::{self, RateLimit, Verdict};
+use super::joints::{self, JointsHealth};
 use super::producer::Queues;
 use super::sink::{self, McapFile};
 use super::{LogSummary, RunInfo};
+use crate::live::{self, Feed, LiveServer};
 use mcap::records::Metadata;
 use rtmaster_shared::cdr::CdrWriter;
 use rtmaster_shared::cdr::encode::{self, DiagnosticStatus, LogEntry};
+use rtmaster_shared::cdr::schema::index;
 use rtmaster_shared::config::Config;
 use rtmaster_shared::record::{CycleRecord, EventRecord};
 use std::collections::BTreeMap;
@@ -103,10 +107,33 @@ pub(crate) struct Logger {
     flush_last: Duration,
     bytes_in_finished_files: u64,
     diag_values: Vec<(String, String)>,
+    /// Per-joint health for `/diagnostics`, and one reused key/value list per joint.
+    health: JointsHealth,
+    joint_values: Vec<Vec<(String, String)>>,
     late_metadata: Vec<Metadata>,
     /// The finished file's write buffer, for the next one.
     spare_buffer: Vec<u8>,
+    /// What each finished file holds, for `metadata.yaml` (reserved at the start: a push at
+    /// rotation allocates nothing for the first [`FILE_COUNTS_RESERVED`] files).
+    file_counts: Vec<FileCounts>,
+    live: Option<LiveLink>,
 }
+
+/// The live view, when enabled: its server and the logger's end of its feed.
+struct LiveLink {
+    server: LiveServer,
+    feed: Feed,
+    /// Losses counted at the previous `/diagnostics`, for the "last second" verdict.
+    lost_before: u64,
+    values: Vec<(String, String)>,
+}
+
+/// Longest sleep between drains while a live client is subscribed: its plots then lag by at
+/// most this much instead of a whole flush period (the file is still flushed on its own period).
+pub const LIVE_DRAIN_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Files of a session whose counts fit without reallocating.
+const FILE_COUNTS_RESERVED: usize = 256;
 
 fn thread_cpu_ns() -> u64 {
     let mut ts = libc::timespec {
@@ -126,6 +153,7 @@ impl Logger {
         queues: Arc<Queues>,
         shared: Arc<Shared>,
         first: McapFile,
+        live: Option<(LiveServer, Feed)>,
     ) -> Logger {
         Logger {
             settings,
@@ -145,8 +173,17 @@ impl Logger {
             flush_last: Duration::ZERO,
             bytes_in_finished_files: 0,
             diag_values: Vec::new(),
+            health: JointsHealth::default(),
+            joint_values: Vec::new(),
             late_metadata: Vec::new(),
             spare_buffer: Vec::new(),
+            file_counts: Vec::with_capacity(FILE_COUNTS_RESERVED),
+            live: live.map(|(server, feed)| LiveLink {
+                server,
+                feed,
+                lost_before: 0,
+                values: Vec::new(),
+            }),
         }
     }
 
@@ -203,12 +240,25 @@ impl Logger {
         {
             self.fail(e);
         }
+        if let Some(l) = self.live.take() {
+            l.server.stop();
+        }
         self.queues.closed.store(true, Ordering::Release);
         // Listed at the end, not pushed at every rotation: a small allocation that outlives
         // its file splits the heap's free space and RSS crept up by ≈ 30 KB per rotation.
         self.summary.files = (0..=self.file_index)
             .map(|i| sink::file_path(&self.settings.session_dir, &self.info.session, i))
             .collect();
+        // A finished session only: after a failure the last file has no footer.
+        if !self.failed()
+            && let Err(e) = bag::write_metadata(
+                &self.settings.session_dir,
+                &self.summary.files,
+                &self.file_counts,
+            )
+        {
+            self.fail(e);
+        }
         self.summary.cycle_drops = self.queues.cycle_drops.load(Ordering::Relaxed);
         self.summary.event_drops = self.queues.event_drops.load(Ordering::Relaxed);
         self.summary.logger_cpu_ns = thread_cpu_ns() - cpu_start_ns;
@@ -242,6 +292,9 @@ impl Logger {
             (hooks.on_event)(&ev);
             self.write_event(&ev)?;
         }
+        if let Some(l) = &mut self.live {
+            l.feed.wake_clients();
+        }
         if let Some(m) = (hooks.late_metadata)() {
             self.file_mut().write_metadata(&m)?;
             self.late_metadata.push(m);
@@ -257,12 +310,36 @@ impl Logger {
         Ok(())
     }
 
-    /// Until the next flush is due (at least 1 ms, at most [`MAX_SLEEP`]).
-    fn sleep_time(&self) -> Duration {
+    /// Until the next flush is due (at least 1 ms, at most [`MAX_SLEEP`], and at most
+    /// [`LIVE_DRAIN_INTERVAL`] while a live client is subscribed).
+    fn sleep_time(&mut self) -> Duration {
+        let watched = self.live.as_mut().is_some_and(|l| l.feed.has_subscribers());
+        let max = if watched {
+            LIVE_DRAIN_INTERVAL
+        } else {
+            MAX_SLEEP
+        };
         self.settings
             .flush_interval
             .saturating_sub(self.last_flush.elapsed())
-            .clamp(Duration::from_millis(1), MAX_SLEEP)
+            .clamp(Duration::from_millis(1), max)
+    }
+
+    /// The message in `self.cdr` into the open file and to the live view's subscribers: the
+    /// same bytes. `cycle` is set for the per-cycle topics (a live client may ask for fewer).
+    fn emit(
+        &mut self,
+        topic: usize,
+        seq: u32,
+        cycle: Option<u64>,
+        stamp: u64,
+    ) -> Result<(), String> {
+        let file = self.file.as_mut().expect("open file");
+        file.write(topic, seq, stamp, self.cdr.bytes())?;
+        if let Some(l) = &mut self.live {
+            l.feed.publish(topic, cycle, stamp, self.cdr.bytes());
+        }
+        Ok(())
     }
 
     fn file_mut(&mut self) -> &mut McapFile {
@@ -279,15 +356,16 @@ impl Logger {
         let seq = rec.cycle as u32;
         let file = self.file.as_mut().expect("open file");
         file.first_record_ns.get_or_insert(rec.scheduled_ns);
-        let ch = file.channels;
+        let k = Some(rec.cycle);
         encode::joint_state(&mut self.cdr, stamp, &self.info.joint_names, rec);
-        file.write(ch.joint_states, seq, stamp, self.cdr.bytes())?;
+        self.emit(index::JOINT_STATES, seq, k, stamp)?;
         let controller = controller_name(rec.controller);
         encode::controller_state(&mut self.cdr, stamp, controller, rec);
-        file.write(ch.controller_state, seq, stamp, self.cdr.bytes())?;
+        self.emit(index::CONTROLLER_STATE, seq, k, stamp)?;
         encode::cycle_timing(&mut self.cdr, stamp, rec);
-        file.write(ch.cycle_timing, seq, stamp, self.cdr.bytes())?;
+        self.emit(index::CYCLE_TIMING, seq, k, stamp)?;
         self.summary.cycles_written += 1;
+        self.health.on_cycle(rec);
         if rec.scheduled_ns >= self.next_diagnostics_ns {
             self.next_diagnostics_ns = rec.scheduled_ns + DIAGNOSTICS_PERIOD_NS;
             self.write_diagnostics(rec)?;
@@ -349,13 +427,16 @@ impl Logger {
                 self.queues.event_drops.load(Ordering::Relaxed).to_string(),
             ),
         ]);
+        let counts = file.counts;
         let (bytes, buffer) = file.finish(end)?;
+        self.file_counts.push(counts);
         self.bytes_in_finished_files += bytes;
         self.spare_buffer = buffer;
         Ok(())
     }
 
     fn write_event(&mut self, ev: &EventRecord) -> Result<(), String> {
+        self.health.on_event(ev);
         if let Some(summary) = self.rate_limit.roll(ev.scheduled_ns) {
             self.write_log(&summary)?;
         }
@@ -382,9 +463,7 @@ impl Logger {
             },
         );
         let seq = self.summary.events_written as u32;
-        let file = self.file.as_mut().expect("open file");
-        let ch = file.channels.rosout;
-        file.write(ch, seq, stamp, self.cdr.bytes())?;
+        self.emit(index::ROSOUT, seq, None, stamp)?;
         self.summary.events_written += 1;
         Ok(())
     }
@@ -432,21 +511,59 @@ impl Logger {
             (0, "ok")
         };
         let stamp = self.stamp_ns(rec.scheduled_ns);
-        encode::diagnostic_array(
-            &mut self.cdr,
-            stamp,
-            &[DiagnosticStatus {
-                level,
-                name: "rtmaster: logger",
+        let health = self.health.joints();
+        self.joint_values.resize_with(health.len(), Vec::new);
+        let mut verdicts = Vec::with_capacity(health.len());
+        let mut names = Vec::with_capacity(health.len());
+        for (i, (h, values)) in health.iter().zip(&mut self.joint_values).enumerate() {
+            h.values(values);
+            verdicts.push(h.verdict());
+            let joint = self.info.joint_names.get(i).map_or("?", String::as_str);
+            names.push((joints::status_name(joint), format!("bus index {i}")));
+        }
+        let mut statuses = vec![DiagnosticStatus {
+            level,
+            name: "rtmaster: logger",
+            message,
+            hardware_id: "",
+            values: &self.diag_values,
+        }];
+        let live_status = self.live.as_mut().map(|l| {
+            let (clients, totals) = l.feed.hub().stats();
+            let verdict = live::diagnostics(
+                l.server.local_addr,
+                &clients,
+                &totals,
+                l.lost_before,
+                &mut l.values,
+            );
+            l.lost_before = totals.lost;
+            verdict
+        });
+        if let (Some((level, message)), Some(l)) = (&live_status, &self.live) {
+            statuses.push(DiagnosticStatus {
+                level: *level,
+                name: "rtmaster: live",
                 message,
                 hardware_id: "",
-                values: &self.diag_values,
-            }],
-        );
+                values: &l.values,
+            });
+        }
+        for (((level, message), (name, hardware_id)), values) in
+            verdicts.iter().zip(&names).zip(&self.joint_values)
+        {
+            statuses.push(DiagnosticStatus {
+                level: *level,
+                name,
+                message,
+                hardware_id,
+                values,
+            });
+        }
+        encode::diagnostic_array(&mut self.cdr, stamp, &statuses);
+        self.health.next_window();
         let seq = (rec.scheduled_ns / DIAGNOSTICS_PERIOD_NS) as u32;
-        let file = self.file.as_mut().expect("open file");
-        let ch = file.channels.diagnostics;
-        file.write(ch, seq, stamp, self.cdr.bytes())
+        self.emit(index::DIAGNOSTICS, seq, None, stamp)
     }
 }
 

@@ -940,6 +940,10 @@ impl<'a, T: Transport> Master<'a, T> {
             d.al_state = tx.al_state;
             d.reply_ok = (t.consecutive_misses == 0) as u8;
             d.consecutive_misses = t.consecutive_misses.min(u16::MAX as u32) as u16;
+            d.error_code = tx.error_code;
+            d.rejected_frames = t
+                .last_reply
+                .map_or(0, |r| r.rejects.total().min(u32::MAX as u64) as u32);
             self.board.joints[j].publish(t, &tx, d.consecutive_misses);
         }
         if !self.sink.push_cycle(r) {

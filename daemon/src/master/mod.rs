@@ -83,6 +83,10 @@ pub struct Args {
     /// Write the control cycles' trace in the format of `rtmaster sim --csv`.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// Serve the log's topics live over the Foxglove WebSocket protocol, on ADDR (default:
+    /// `live.listen`, 127.0.0.1:8765); docs/live.md.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    pub live: Option<String>,
     #[command(flatten)]
     pub inject: InjectArgs,
 }
@@ -188,6 +192,9 @@ impl Args {
         }
         if let Some(d) = &self.log_dir {
             cfg.log.dir = d.display().to_string();
+        }
+        if let Some(addr) = &self.live {
+            cfg.enable_live(addr).map_err(|e| e.to_string())?;
         }
         let kind = self.controller.unwrap_or(cfg.controller.kind);
         let clock = match self.clock {

@@ -112,6 +112,16 @@ impl Config {
             .find_map(|(li, leg)| leg.joints.iter().position(|j| j == name).map(|ji| (li, ji)))
     }
 
+    /// `--live [ADDR]` from the command line: the live view on, at `addr` if not empty (checked
+    /// like `live.listen`).
+    pub fn enable_live(&mut self, addr: &str) -> Result<(), ConfigError> {
+        if !addr.is_empty() {
+            self.live.listen = addr.to_string();
+        }
+        self.live.enabled = true;
+        self.validate("command line (--live)")
+    }
+
     /// `--prefix` from the command line, checked by the rule of `bus.service_prefix`.
     pub fn override_service_prefix(&mut self, prefix: &str) -> Result<(), ConfigError> {
         validate::check_service_prefix("command line", "--prefix", prefix)?;

@@ -26,6 +26,9 @@ pub struct Config {
     pub bus: BusConfig,
     pub realtime: RealtimeConfig,
     pub log: LogConfig,
+    /// Absent from older files: the live view is then off.
+    #[serde(default)]
+    pub live: LiveConfig,
 }
 
 /// A named set of overrides shipped with the binaries (see `scenario.rs`).
@@ -331,4 +334,25 @@ pub struct LogConfig {
     /// At start, finish every footer-less file no live writer holds (a crashed run's) in place,
     /// keeping the original as `<name>.mcap.crashed`.
     pub recover_crashed: bool,
+}
+
+/// The live view: the log's topics over the Foxglove WebSocket protocol (docs/live.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiveConfig {
+    pub enabled: bool,
+    /// `HOST:PORT` to listen on (port 0: any free port, printed at start).
+    pub listen: String,
+    /// Messages queued per client before its oldest are dropped (and counted as lost).
+    pub client_queue_messages: usize,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        LiveConfig {
+            enabled: false,
+            listen: "127.0.0.1:8765".into(),
+            client_queue_messages: 4096,
+        }
+    }
 }

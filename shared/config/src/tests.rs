@@ -227,3 +227,34 @@ fn realtime_wake_settings_are_bounded_and_optional() {
         (0, 0)
     );
 }
+
+#[test]
+fn the_live_table_is_optional_checked_and_needs_the_log() {
+    let cfg = Config::default_config();
+    assert!(!cfg.live.enabled, "off by default");
+    assert_eq!(cfg.live.listen, "127.0.0.1:8765");
+    let without = DEFAULT_TOML.split("\n[live]").next().unwrap().to_string();
+    assert_eq!(
+        Config::from_toml_str(&without, "old.toml").unwrap().live,
+        LiveConfig::default(),
+        "a file written before the table existed still loads"
+    );
+    let e =
+        with(|t| t.replace("listen = \"127.0.0.1:8765\"", "listen = \"localhost\"")).unwrap_err();
+    assert!(
+        e.to_string().contains("live.listen") && e.to_string().contains("localhost"),
+        "{e}"
+    );
+    let e = with(|t| {
+        t.replace(
+            "enabled = false                   # or",
+            "enabled = true # or",
+        )
+        .replace(
+            "dir = \"runs\"\nenabled = true",
+            "dir = \"runs\"\nenabled = false",
+        )
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("live.enabled"), "{e}");
+}

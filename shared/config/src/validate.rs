@@ -571,6 +571,31 @@ impl Config {
                 "must lie in [-50, -1] (zstd's fast levels) or [1, 19]",
             ));
         }
+        // [live]
+        if self.live.listen.parse::<std::net::SocketAddr>().is_err() {
+            return Err(ConfigError::invalid(
+                f,
+                "live.listen",
+                format!("{:?}", self.live.listen),
+                "must be an IP address and port, e.g. \"127.0.0.1:8765\" or \"[::1]:8765\"",
+            ));
+        }
+        if !(16..=1_000_000).contains(&self.live.client_queue_messages) {
+            return Err(ConfigError::invalid(
+                f,
+                "live.client_queue_messages",
+                self.live.client_queue_messages,
+                "must lie in [16, 1000000]",
+            ));
+        }
+        if self.live.enabled && !self.log.enabled {
+            return Err(ConfigError::invalid(
+                f,
+                "live.enabled",
+                true,
+                "needs log.enabled = true (the live view is fed by the logger)",
+            ));
+        }
         Ok(())
     }
 }

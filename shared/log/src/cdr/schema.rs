@@ -4,9 +4,10 @@
 pub const ENCODING: &str = "ros2msg";
 pub const MESSAGE_ENCODING: &str = "cdr";
 
-/// The custom definitions, shipped in `msg/` for ROS users to build; embedded so the two can't drift.
-pub const CONTROLLER_STATE_MSG: &str = include_str!("../../../../msg/ControllerState.msg");
-pub const CYCLE_TIMING_MSG: &str = include_str!("../../../../msg/CycleTiming.msg");
+/// The custom definitions, shipped as the ROS 2 interface package `rtmaster_msgs` (`msg/`) for ROS
+/// users to build; embedded so the two can't drift.
+pub const CONTROLLER_STATE_MSG: &str = include_str!("../../../../msg/msg/ControllerState.msg");
+pub const CYCLE_TIMING_MSG: &str = include_str!("../../../../msg/msg/CycleTiming.msg");
 
 const TIME_MSG: &str = "int32 sec\nuint32 nanosec\n";
 const HEADER_MSG: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
@@ -84,4 +85,23 @@ pub mod topic {
     pub const ROSOUT: &str = "/rosout";
     /// The topics that carry exactly one message per logged cycle.
     pub const PER_CYCLE: [&str; 3] = [JOINT_STATES, CONTROLLER_STATE, CYCLE_TIMING];
+}
+
+/// Every logged topic with its type, in the order of [`index`]: the MCAP files declare these
+/// channels, the live view advertises them and `metadata.yaml` lists them (one list for all).
+pub const LOGGED: [(&str, &MessageType); 5] = [
+    (topic::JOINT_STATES, &JOINT_STATE),
+    (topic::CONTROLLER_STATE, &CONTROLLER_STATE),
+    (topic::CYCLE_TIMING, &CYCLE_TIMING),
+    (topic::DIAGNOSTICS, &DIAGNOSTIC_ARRAY),
+    (topic::ROSOUT, &LOG),
+];
+
+/// Position of each topic in [`LOGGED`].
+pub mod index {
+    pub const JOINT_STATES: usize = 0;
+    pub const CONTROLLER_STATE: usize = 1;
+    pub const CYCLE_TIMING: usize = 2;
+    pub const DIAGNOSTICS: usize = 3;
+    pub const ROSOUT: usize = 4;
 }

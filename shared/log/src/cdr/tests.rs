@@ -159,6 +159,8 @@ fn record(joint_count: u8) -> CycleRecord {
             al_state: 8,
             reply_ok: (i % 2) as u8,
             consecutive_misses: i as u16,
+            error_code: 0,
+            rejected_frames: 0,
         };
     }
     rec

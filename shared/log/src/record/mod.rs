@@ -85,6 +85,12 @@ pub struct JointCycle {
     pub reply_ok: u8,
     /// Consecutive cycles without a valid reply.
     pub consecutive_misses: u16,
+    /// CiA 402 error code (object 0x603F) from the last reply (0 = no error). For the per-joint
+    /// `/diagnostics`; not a field of any per-cycle message.
+    pub error_code: u16,
+    /// Frames this joint's drive has refused so far (its reject counters' total, saturating at
+    /// u32::MAX). For the per-joint `/diagnostics`; not a field of any per-cycle message.
+    pub rejected_frames: u32,
 }
 
 /// One control cycle, as logged.
