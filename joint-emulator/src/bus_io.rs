@@ -84,7 +84,10 @@ pub fn serve(cfg: &Config, spec: &JointSpec, slow: Option<SlowReply>) -> Result<
         .server_builder()
         .create()
         .map_err(|x| e("mailbox server", &x))?;
-    let identity = Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?;
+    let identity = Identity {
+        instance_id: spec.instance_id,
+        ..Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?
+    };
     // SAFETY: the descriptor is only polled, never closed; the listener outlives every use.
     let fd = unsafe { frame_listener.file_descriptor().native_handle() };
 

@@ -17,6 +17,7 @@ pub struct Joint {
     replica: LegReplica,
     own: usize,
     bus_index: u8,
+    instance_id: u64,
     resolution_nm: f64,
     limit_nm: [f64; N],
     /// The replica holds the leg at t_{state_cycle}.
@@ -46,6 +47,7 @@ impl Joint {
             replica: LegReplica::new(cfg, spec.in_leg, spec.bus_index),
             own: spec.in_leg,
             bus_index: spec.bus_index as u8,
+            instance_id: spec.instance_id,
             resolution_nm: cfg.drive.torque_resolution_nm,
             limit_nm: std::array::from_fn(|j| cfg.robot.drives[j].torque_limit_nm),
             state_cycle: None,
@@ -140,6 +142,7 @@ impl Joint {
             tx: self.tx_pdo(k, h.sync_time_ns + h.period_ns),
             rejects: self.drive.rejects,
             joint_index: self.bus_index,
+            instance_id: self.instance_id,
             _pad: [0; 7],
         };
         Some((phys, reply))
@@ -179,6 +182,7 @@ mod tests {
             leg: 0,
             in_leg,
             bus_index: in_leg,
+            instance_id: 0x5eed_0000 + in_leg as u64,
         }
     }
 
@@ -225,6 +229,10 @@ mod tests {
                 .on_frame(&leg_frame(k as u64, *cw, *al, 500_000), 0)
                 .unwrap();
             assert_eq!(r.tx.cycle, k as u64);
+            assert_eq!(
+                r.instance_id, 0x5eed_0000,
+                "every reply names this process start"
+            );
             assert_eq!(p.cycle, k as u64 + 1);
             assert_eq!(p.q_rad, 0.0, "held by the brake until enabled");
             assert_eq!(r.tx.torque_actual_inc, 0);

@@ -11,6 +11,7 @@
 //! on the cyclic path; the mailbox is only answered between frames.
 
 mod bus_io;
+mod claim;
 pub mod drive;
 mod joint;
 mod replica;
@@ -79,6 +80,25 @@ pub struct JointSpec {
     pub leg: usize,
     pub in_leg: usize,
     pub bus_index: usize,
+    /// Random per process start: sent in every reply and in the identity.
+    pub instance_id: u64,
+}
+
+/// A random, non-zero id for this process start (`getrandom`; pid and clock if that fails), so a
+/// restarted or second emulator for one slot is told apart from the one that passed the check.
+fn new_instance_id() -> u64 {
+    let mut buf = [0u8; 8];
+    // SAFETY: writes at most buf.len() bytes into buf.
+    let n = unsafe { libc::getrandom(buf.as_mut_ptr().cast(), buf.len(), 0) };
+    let id = if n == buf.len() as isize {
+        u64::from_ne_bytes(buf)
+    } else {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        t ^ (u64::from(std::process::id()) << 32)
+    };
+    id.max(1)
 }
 
 fn run(args: Args) -> Result<(), String> {
@@ -99,7 +119,10 @@ fn run(args: Args) -> Result<(), String> {
         leg,
         in_leg,
         bus_index: leg * JOINTS_PER_LEG + in_leg,
+        instance_id: new_instance_id(),
     };
+    // Before any port exists: a second process for this slot never reaches the bus.
+    let claim = claim::claim(&cfg.bus.service_prefix, &spec.name)?;
     rtmaster_shared::rt::signals::install_signal_handlers();
     // The whole emulator is one thread: its loop is the thread that asks for FIFO and pinning.
     let report =
@@ -112,7 +135,9 @@ fn run(args: Args) -> Result<(), String> {
     }
     // One line `launch` collects (prefix `rt: `) for its summary and `rtmaster status`.
     eprintln!("joint-emulator {}: rt: {report}", spec.name);
-    bus_io::serve(&cfg, &spec, args.inject_slow_reply)
+    let served = bus_io::serve(&cfg, &spec, args.inject_slow_reply);
+    drop(claim);
+    served
 }
 
 /// The whole process: parse done, run, report. Both the `joint-emulator` binary and

@@ -137,10 +137,14 @@ impl RejectCounters {
 /// One joint's reply to a frame.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("rtmaster.bus.JointReply.v1")]
+#[type_name("rtmaster.bus.JointReply.v2")]
 pub struct JointReply {
     /// The nonce of the frame answered (a reply to another master never counts).
     pub master_id: u64,
+    /// Random per emulator process start, as in its mailbox identity: a change mid-run means another
+    /// process now answers for this slot (a restart, or an impostor), whose state is not the one
+    /// the master walked to OP.
+    pub instance_id: u64,
     /// When the frame was taken in and when this reply was published (CLOCK_MONOTONIC ns).
     pub frame_rx_ns: u64,
     pub reply_tx_ns: u64,
