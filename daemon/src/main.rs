@@ -74,6 +74,14 @@ fn config_main(args: ConfigArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// For a command that only prints what it reads: a reader that closes stdout early (`inspect … |
+/// head`) ends it quietly by SIGPIPE's default action, as with `cat` or `grep`, instead of a
+/// "Broken pipe" panic (Rust's runtime ignores SIGPIPE, so every later print would fail).
+fn end_quietly_on_closed_stdout() {
+    // SAFETY: restores a signal's default disposition; no handler involved.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<(), master::Exit> = match cli.command {
@@ -83,7 +91,10 @@ fn main() -> ExitCode {
         Command::Launch(a) => launch::main(a),
         Command::Sim(a) => sim::main(a).map_err(master::Exit::from),
         Command::Sweep(a) => sweep::main(a).map_err(master::Exit::from),
-        Command::Inspect(a) => inspect::main(a).map_err(master::Exit::from),
+        Command::Inspect(a) => {
+            end_quietly_on_closed_stdout();
+            inspect::main(a).map_err(master::Exit::from)
+        }
         Command::Recover(a) => inspect::recover::main(a).map_err(master::Exit::from),
         Command::Salvage(a) => logger::salvage::main(a).map_err(master::Exit::from),
         Command::LogSelftest(a) => logger::selftest::main(a).map_err(master::Exit::from),

@@ -13,12 +13,20 @@ use std::time::Duration;
 /// Idle wake-up (no master yet, or between frames): serve the mailbox and see signals.
 const IDLE_WAIT_NS: u64 = 20_000_000;
 
-/// Retry `open` until the master has created the service (or we are told to stop).
+/// Retry `open` until the master has created the service (or we are told to stop). Any other
+/// failure ends the wait at once with its own cause (a descriptor limit named if near it), instead
+/// of waiting forever and leaving the master to time out.
 fn wait_for<T>(what: &str, mut open: impl FnMut() -> Result<T, String>) -> Result<T, String> {
     let mut told = false;
     loop {
         match open() {
             Ok(v) => return Ok(v),
+            Err(e) if !services::is_not_created_yet(&e) => {
+                return Err(match rtmaster_shared::rt::limits::descriptor_pressure() {
+                    Some(p) => format!("{what}: {e} ({p})"),
+                    None => format!("{what}: {e}"),
+                });
+            }
             Err(e) => {
                 if signals::stop_requested() {
                     return Err(format!("stopped while waiting for {what}: {e}"));

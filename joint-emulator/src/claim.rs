@@ -5,10 +5,11 @@
 //! An orderly exit removes the file. Removing it is safe because a claimant that locked a file
 //! checks afterwards that the path still names the inode it locked, and starts over if not.
 
+use rtmaster_shared::bus::shm_access;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::os::fd::AsRawFd;
-use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt, PermissionsExt};
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
 /// Held for the whole life of the process: dropping it (or dying) releases the slot.
@@ -26,43 +27,18 @@ impl Drop for SlotClaim {
     }
 }
 
-/// This user's folder for claims: `$XDG_RUNTIME_DIR/rtmaster` if set, else `/tmp/rtmaster-<uid>`;
-/// created 0700 and refused if it is a symlink, not ours, or open to others (another user could
-/// otherwise pre-create it and hold or fake our claims).
-pub fn claims_dir() -> Result<PathBuf, String> {
-    // SAFETY: getuid has no preconditions.
-    let uid = unsafe { libc::getuid() };
-    let dir = match std::env::var_os("XDG_RUNTIME_DIR") {
-        Some(d) if !d.is_empty() => PathBuf::from(d).join("rtmaster"),
-        _ => PathBuf::from(format!("/tmp/rtmaster-{uid}")),
-    };
+/// This user's folder for claims: `claims/` in rtmaster's runtime folder (owner-only, checked by
+/// [`shm_access::runtime_dir`]), so another user can neither hold nor fake our claims.
+fn claims_dir() -> Result<PathBuf, String> {
+    let dir = shm_access::runtime_dir()?.join("claims");
     match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-        Err(e) => {
-            return Err(format!(
-                "{}: cannot create the claims folder: {e}",
-                dir.display()
-            ));
-        }
+        Ok(()) => Ok(dir),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(dir),
+        Err(e) => Err(format!(
+            "{}: cannot create the claims folder: {e}",
+            dir.display()
+        )),
     }
-    let meta = std::fs::symlink_metadata(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    if !meta.is_dir() || meta.uid() != uid || meta.permissions().mode() & 0o077 != 0 {
-        return Err(format!(
-            "{}: the claims folder must be a folder of uid {uid} with mode 0700 (it is {}, uid {}, mode {:o}); remove it",
-            dir.display(),
-            if meta.file_type().is_symlink() {
-                "a symlink"
-            } else if meta.is_dir() {
-                "a folder"
-            } else {
-                "a file"
-            },
-            meta.uid(),
-            meta.permissions().mode() & 0o7777
-        ));
-    }
-    Ok(dir)
 }
 
 /// Claim `joint` on `prefix` in `dir`. Refused while another live process holds it.
@@ -131,6 +107,7 @@ pub fn claim(prefix: &str, joint: &str) -> Result<SlotClaim, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::PermissionsExt;
 
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("rtm-claim-{name}-{}", std::process::id()));

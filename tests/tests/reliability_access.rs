@@ -1,7 +1,7 @@
 //! Issue 6, "let nobody in": the shared-memory resources are the owner's alone, another user can
 //! neither ask nor join nor publish, and no network listener exists in the daemon or the emulators.
 
-use rtmaster_shared::bus::shm_access::ICEORYX2_FILE_PREFIX;
+use rtmaster_shared::bus::shm_access::{iceoryx2_file_prefix, runtime_dir};
 use rtmaster_system_tests::*;
 use std::collections::HashSet;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
@@ -52,11 +52,14 @@ fn shared_memory_and_sockets_are_owner_only() {
     let (_d, _emus) = start(&prefix);
     let uid = unsafe { libc::getuid() };
     let mut files = Vec::new();
-    walk(Path::new("/tmp/iceoryx2"), &mut files);
+    walk(
+        &runtime_dir().expect("runtime folder").join("iceoryx2"),
+        &mut files,
+    );
     for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
         if e.file_name()
             .to_string_lossy()
-            .starts_with(ICEORYX2_FILE_PREFIX)
+            .starts_with(&iceoryx2_file_prefix())
         {
             files.push(e.path());
         }

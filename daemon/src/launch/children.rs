@@ -1,9 +1,16 @@
 //! The emulator child processes: started after the bus exists, reaped, stopped on exit.
 //! Their stderr is passed through line by line; the `rt: ` line each prints after its real-time
 //! setup is kept on the board for the summary and `rtmaster status`.
+//!
+//! Each child leads a process group of its own, and every stop signals the whole group: an
+//! `--emulator` wrapper that ignores SIGTERM (or forks the real emulator) cannot leave the real
+//! emulator running on the bus. The group id stays reserved while its leader is unreaped, so the
+//! leader is reaped only after the group is empty (or killed). A child also gets SIGTERM if
+//! `launch` itself dies without stopping it (`PR_SET_PDEATHSIG`).
 
 use crate::master::board::Board;
 use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -51,7 +58,21 @@ impl Children {
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }
-        cmd.args(extra).stderr(Stdio::piped());
+        cmd.args(extra).stderr(Stdio::piped()).process_group(0);
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: runs in the forked child before exec and makes only async-signal-safe calls.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // launch died between fork and prctl: nobody will stop this child.
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
         let mut child = cmd
             .spawn()
             .map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;
@@ -79,40 +100,87 @@ impl Children {
     }
 
     /// Reap children that exited on their own (a killed emulator must not linger as a zombie:
-    /// iceoryx2 would count it alive).
+    /// iceoryx2 would count it alive), after asking what is left of their group to stop.
     pub fn check_exits(&mut self) -> Option<String> {
         let mut msg = None;
-        for (name, c) in &mut self.procs {
+        self.procs.retain_mut(|(name, c)| {
+            if !has_exited(c) {
+                return true;
+            }
+            signal_group(c, libc::SIGTERM);
             if let Ok(Some(status)) = c.try_wait() {
                 msg = Some(format!("joint-emulator {name} exited ({status})"));
             }
-        }
-        self.procs
-            .retain_mut(|(_, c)| !matches!(c.try_wait(), Ok(Some(_))));
+            false
+        });
         msg
     }
 
-    /// SIGTERM, wait up to 2 s, then SIGKILL.
+    /// SIGTERM to every group, wait up to 2 s for each to empty, SIGKILL what is left, reap.
     pub fn stop_all(&mut self) {
         for (_, c) in &self.procs {
-            // SAFETY: signalling our own child by pid.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            signal_group(c, libc::SIGTERM);
         }
         let deadline = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < deadline && self.procs.iter().any(|(_, c)| group_alive(c)) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
         for (_, c) in &mut self.procs {
-            while Instant::now() < deadline {
-                if let Ok(Some(_)) = c.try_wait() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(10));
+            if group_alive(c) {
+                signal_group(c, libc::SIGKILL);
             }
-            if !matches!(c.try_wait(), Ok(Some(_))) {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
+            let _ = c.wait();
         }
         self.procs.clear();
     }
+}
+
+/// True if `c` has exited, without reaping it (`WNOWAIT`): its pid, and so its group id, stays
+/// reserved until [`Child::wait`].
+fn has_exited(c: &Child) -> bool {
+    // SAFETY: waitid writes only into `info`.
+    unsafe {
+        let mut info: libc::siginfo_t = std::mem::zeroed();
+        let r = libc::waitid(
+            libc::P_PID,
+            c.id(),
+            &mut info,
+            libc::WEXITED | libc::WNOHANG | libc::WNOWAIT,
+        );
+        r == 0 && info.si_pid() != 0
+    }
+}
+
+/// Signal the process group `c` leads. Only called before `c` is reaped.
+fn signal_group(c: &Child, sig: libc::c_int) {
+    // SAFETY: signalling the group of our own unreaped child.
+    unsafe { libc::kill(-(c.id() as libc::pid_t), sig) };
+}
+
+/// True while any process of `c`'s group is still running (zombies do not count: they are dead,
+/// waiting for their parent).
+fn group_alive(c: &Child) -> bool {
+    let pgid = c.id() as u64;
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return false;
+    };
+    procs.flatten().any(|e| {
+        let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<u64>().ok()) else {
+            return false;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            return false;
+        };
+        // "pid (comm) state ppid pgrp …": comm may hold spaces and parentheses, so split after
+        // the last ')'.
+        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
+            return false;
+        };
+        let mut f = rest.split_whitespace();
+        let state = f.next().unwrap_or("Z");
+        let pgrp = f.nth(1).and_then(|v| v.parse::<u64>().ok());
+        pgrp == Some(pgid) && state != "Z" && state != "X"
+    })
 }
 
 impl Drop for Children {

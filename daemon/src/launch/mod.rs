@@ -7,6 +7,7 @@ use crate::master;
 use children::{Children, EmulatorProgram};
 use rtmaster_shared::bus::ServiceNames;
 use rtmaster_shared::record::EventKind;
+use std::fmt::Write as _;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering::Relaxed;
@@ -72,6 +73,20 @@ fn emulator_program(given: Option<PathBuf>) -> Result<EmulatorProgram, String> {
         exe,
         leading_args: vec!["joint-emulator".into()],
     })
+}
+
+/// Print the results; a closed stdout (the reader is gone) is not an error, any other failure is.
+fn write_results(text: &str) -> Result<(), String> {
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(format!("cannot write the results to stdout: {e}"))
+        }
+        _ => Ok(()),
+    }
 }
 
 pub fn main(args: Args) -> Result<(), master::Exit> {
@@ -145,14 +160,24 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     }
     let summary = running.wait();
     children.stop_all();
-    println!("{}", summary.render_timing());
+    // The results go out in one write: a reader that closed stdout early (`launch | head -1`)
+    // ends the output quietly; the exit status still says how the run went.
+    let mut out = String::new();
+    let _ = writeln!(out, "{}", summary.render_timing());
     if !summary.reached_control() {
-        println!("Tracking: no table, control never started (see the reason below).");
+        let _ = writeln!(
+            out,
+            "Tracking: no table, control never started (see the reason below)."
+        );
     } else if summary.count(EventKind::ControllerFault) > 0 {
         // As `sim` does for divergence: numbers from a run that ended in a fault are not results.
-        println!("Tracking: no table, the run ended in a controller fault (see the events below).");
+        let _ = writeln!(
+            out,
+            "Tracking: no table, the run ended in a controller fault (see the events below)."
+        );
     } else {
-        println!(
+        let _ = writeln!(
+            out,
             "{}",
             summary.table.render(&format!(
                 "Tracking ({}, {} clock)",
@@ -161,7 +186,7 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
             ))
         );
     }
-    print!("{}", summary.render_events());
+    out.push_str(&summary.render_events());
     let emulator_rt = board
         .emulator_rt
         .lock()
@@ -169,8 +194,9 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
         .unwrap_or_default();
     for (i, j) in joints.iter().enumerate() {
         let line = emulator_rt.get(i).filter(|l| !l.is_empty());
-        println!("rt {j}: {}", line.map_or("not reported", String::as_str));
+        let _ = writeln!(out, "rt {j}: {}", line.map_or("not reported", String::as_str));
     }
-    print!("{}", summary.render_log());
+    out.push_str(&summary.render_log());
+    write_results(&out)?;
     summary.exit()
 }

@@ -143,6 +143,9 @@ pub struct Board {
     pub joints: [JointBoard; MAX_JOINTS],
     /// Written by the supervisor only (never touched by the RT thread).
     pub identity_errors: Mutex<Vec<String>>,
+    /// Bus operations the supervisor saw fail (first error per joint), written by the supervisor
+    /// only: a start-up that times out names them as its cause.
+    pub port_errors: Mutex<Vec<String>>,
     /// The cycle the control phase started at, plus one (0: not yet). Stored by the RT thread
     /// before it pushes that cycle's record, so the log side numbers control cycles like the loop.
     pub control_start: AtomicU64,

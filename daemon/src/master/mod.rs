@@ -667,6 +667,11 @@ pub fn start(
             b.phase.store(board::phase::FINISHED, Relaxed);
             let drained = drain.finish();
             sup.join();
+            if let Some(e) = out.error.as_mut()
+                && e.starts_with("start-up timed out")
+            {
+                e.push_str(&startup_causes(&b));
+            }
             if out.error.is_none() {
                 let ids = b.identity_errors.lock().expect("identity errors");
                 if !ids.is_empty() {
@@ -819,6 +824,19 @@ pub fn main(args: Args) -> Result<(), Exit> {
     print!("{}", s.render_events());
     print!("{}", s.render_log());
     s.exit()
+}
+
+/// What a start-up timeout is appended so it names its real cause where one is known: bus
+/// operations that failed (e.g. a mailbox request refused) and a descriptor limit reached
+/// (EMFILE makes iceoryx2 ports fail to connect, which otherwise reads as a silent joint).
+fn startup_causes(b: &board::Board) -> String {
+    let mut causes: Vec<String> = b.port_errors.lock().map(|v| v.clone()).unwrap_or_default();
+    causes.extend(rtmaster_shared::rt::limits::descriptor_pressure());
+    if causes.is_empty() {
+        String::new()
+    } else {
+        format!(". Likely cause: {}", causes.join("; "))
+    }
 }
 
 #[cfg(test)]

@@ -158,6 +158,15 @@ pub fn ask_running(names: &ServiceNames) -> Option<StatusReply> {
     super::client::request(names, StatusCommand::Status, Duration::from_millis(1000)).ok()
 }
 
+/// Keep the first bus error seen for `joint` (a start-up timeout names it as the cause).
+fn note_port_error(board: &Board, joint: &str, what: &str) {
+    let mut v = board.port_errors.lock().unwrap_or_else(|p| p.into_inner());
+    let tag = format!("{joint}: ");
+    if !v.iter().any(|e| e.starts_with(&tag)) {
+        v.push(format!("{tag}{what}"));
+    }
+}
+
 pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Supervisor, String> {
     let cfg = cfg.clone();
     let (tx, rx) = mpsc::channel::<Result<(), String>>();
@@ -206,15 +215,25 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
             let expected: Vec<Identity> = names.iter().map(|n| Identity::expected(&cfg, n).expect("joint")).collect();
             let mut pending: Vec<Option<(Instant, _)>> = (0..names.len()).map(|_| None).collect();
             let mut systemd = Systemd::from_env(&board);
+            let mut fds_checked = Instant::now();
             loop {
                 systemd.poll(&board, &info);
+                // A process at its descriptor limit fails to connect ports without saying EMFILE;
+                // the RT thread's ports are gone by the time a timeout is reported, so look now.
+                if fds_checked.elapsed() > Duration::from_millis(250) {
+                    fds_checked = Instant::now();
+                    if let Some(p) = rtmaster_shared::rt::limits::descriptor_pressure() {
+                        note_port_error(&board, "this process", &p);
+                    }
+                }
                 for j in 0..names.len() {
                     let jb = &board.joints[j];
-                    if jb.identity.load(Relaxed) == identity::REQUESTED
-                        && pending[j].is_none()
-                        && let Ok(p) = clients[j].send_copy(MailboxRequest::read_identity())
-                    {
-                        pending[j] = Some((Instant::now(), p));
+                    if jb.identity.load(Relaxed) == identity::REQUESTED && pending[j].is_none() {
+                        match clients[j].send_copy(MailboxRequest::read_identity()) {
+                            Ok(p) => pending[j] = Some((Instant::now(), p)),
+                            // Retried every pass; the first failure is kept for a timeout to name.
+                            Err(e) => note_port_error(&board, &names[j], &format!("mailbox request: {e:?}")),
+                        }
                     }
                     let Some((since, p)) = &pending[j] else { continue };
                     match p.receive() {

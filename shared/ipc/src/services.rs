@@ -42,7 +42,7 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, String> {
     shm_access::refuse_foreign_segments(shm)?;
     let node = NodeBuilder::new()
         .name(&node_name)
-        .config(&shm_access::iceoryx2_config())
+        .config(&shm_access::iceoryx2_config()?)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("cannot create iceoryx2 node {name}: {e:?}"))?;
@@ -50,6 +50,22 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, String> {
     // Ports of processes that died (SIGKILL) would otherwise occupy the slots below.
     node.try_cleanup_dead_nodes();
     Ok(node)
+}
+
+/// True if opening a service failed only because the master has not created it yet, is creating
+/// or removing it, or left it corrupted in a crash (its next start re-creates it), or a signal
+/// interrupted the call: worth retrying. Anything else (permissions, incompatible types from another
+/// build, an internal failure such as a descriptor limit) will not go away by waiting.
+pub fn is_not_created_yet(open_error: &str) -> bool {
+    [
+        "DoesNotExist",
+        "HangsInCreation",
+        "IsMarkedForDestruction",
+        "ServiceInCorruptedState",
+        "Interrupt",
+    ]
+    .iter()
+    .any(|k| open_error.ends_with(k))
 }
 
 macro_rules! finish {

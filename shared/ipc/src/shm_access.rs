@@ -10,28 +10,80 @@
 //! another user opens in that window keeps its access.
 
 use iceoryx2::prelude::{Config, FileName, SemanticString};
-use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
-/// The iceoryx2 file prefix of every rtmaster process (iceoryx2's default is `iox2_`): all
-/// shared-memory files are `/dev/shm/rtmaster_*`.
-pub const ICEORYX2_FILE_PREFIX: &str = "rtmaster_";
+/// The iceoryx2 file prefix of every rtmaster process of this user (iceoryx2's default is
+/// `iox2_`): all its shared-memory files are `/dev/shm/rtmaster_<uid>_*`. Per user, so that users
+/// never share a segment: root's management segment, which outlives its runs, cannot lock another
+/// user out of rtmaster (issue 13.6).
+pub fn iceoryx2_file_prefix() -> String {
+    format!("rtmaster_{}_", my_uid())
+}
 
 /// Where POSIX shared memory lives on Linux.
 pub const SHM_DIR: &str = "/dev/shm";
 
 const GLOBAL_MGMT_SUFFIX: &str = ".global_mgmt";
 
-/// iceoryx2's configuration (its own config file, if the operator has one) with our prefix.
-pub fn iceoryx2_config() -> Config {
+/// This user's rtmaster runtime folder, `/tmp/rtmaster-<uid>`: iceoryx2's node and service files
+/// (`iceoryx2/`) and the emulators' slot claims live here. Created 0700; refused if it is a
+/// symlink, not this user's, or open to others, since whoever controls it could hold or fake our
+/// claims and services. A fixed path, not `$XDG_RUNTIME_DIR`: a login shell and a systemd unit of
+/// one user must find the same bus.
+pub fn runtime_dir() -> Result<PathBuf, String> {
+    let uid = my_uid();
+    let dir = PathBuf::from(format!("/tmp/rtmaster-{uid}"));
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(format!(
+                "{}: cannot create rtmaster's runtime folder: {e}",
+                dir.display()
+            ));
+        }
+    }
+    let meta = std::fs::symlink_metadata(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let kind = if meta.file_type().is_symlink() {
+        "a symlink"
+    } else if meta.is_dir() {
+        "a folder"
+    } else {
+        "a file"
+    };
+    if !meta.is_dir() || meta.uid() != uid || meta.permissions().mode() & 0o077 != 0 {
+        return Err(format!(
+            "{}: rtmaster's runtime folder must be a folder of uid {uid} with mode 0700, but it is \
+             {kind} of uid {} with mode {:o}: someone else could reach our bus through it; remove it \
+             when no rtmaster runs",
+            dir.display(),
+            meta.uid(),
+            meta.permissions().mode() & 0o7777
+        ));
+    }
+    Ok(dir)
+}
+
+/// iceoryx2's configuration (its own config file, if the operator has one) with this user's file
+/// prefix and its root folder inside [`runtime_dir`] (iceoryx2's default, `/tmp/iceoryx2/`, is
+/// created 0750 by whoever runs first, and then nobody else can use it).
+pub fn iceoryx2_config() -> Result<Config, String> {
     let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(ICEORYX2_FILE_PREFIX.as_bytes())
-        .expect("ICEORYX2_FILE_PREFIX is a valid file name");
-    cfg
+    let prefix = iceoryx2_file_prefix();
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| format!("iceoryx2 file prefix {prefix:?}: {e:?}"))?;
+    let root = format!("{}/iceoryx2/", runtime_dir()?.display());
+    // iceoryx2's `Path`, built through its `SemanticString` constructor (type from the setter).
+    let root_path = SemanticString::new(root.as_bytes())
+        .map_err(|e| format!("iceoryx2 root {root:?}: {e:?}"))?;
+    cfg.global.set_root_path(&root_path);
+    Ok(cfg)
 }
 
 /// The global management segments of our prefix in `dir` (one per iceoryx2 version).
 pub fn global_mgmt_segments(dir: &Path) -> Vec<PathBuf> {
+    let prefix = iceoryx2_file_prefix();
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
@@ -40,7 +92,7 @@ pub fn global_mgmt_segments(dir: &Path) -> Vec<PathBuf> {
         .filter(|e| {
             let name = e.file_name();
             let name = name.to_string_lossy();
-            name.starts_with(ICEORYX2_FILE_PREFIX) && name.ends_with(GLOBAL_MGMT_SUFFIX)
+            name.starts_with(&prefix) && name.ends_with(GLOBAL_MGMT_SUFFIX)
         })
         .map(|e| e.path())
         .collect();
@@ -119,13 +171,23 @@ mod tests {
     #[test]
     fn our_world_writable_segment_becomes_owner_only_and_nothing_else_is_touched() {
         let d = scratch("narrow");
-        let ours = touch(&d, "rtmaster_node.0_10_0.global_mgmt", 0o666);
+        let ours = touch(
+            &d,
+            &format!("{}node.0_10_0.global_mgmt", iceoryx2_file_prefix()),
+            0o666,
+        );
         let other_prefix = touch(&d, "iox2_node.0_10_0.global_mgmt", 0o666);
-        let data = touch(&d, "rtmaster_abc.data", 0o640);
+        let data = touch(&d, &format!("{}abc.data", iceoryx2_file_prefix()), 0o640);
+        let other_user = touch(&d, "rtmaster_4242_node.0_10_0.global_mgmt", 0o666);
         assert_eq!(make_segments_owner_only(&d).unwrap(), vec![ours.clone()]);
         assert_eq!(mode(&ours), 0o600);
         assert_eq!(mode(&other_prefix), 0o666, "another prefix is not ours");
         assert_eq!(mode(&data), 0o640, "only management segments");
+        assert_eq!(
+            mode(&other_user),
+            0o666,
+            "another user's prefix is not ours"
+        );
         assert!(
             make_segments_owner_only(&d).unwrap().is_empty(),
             "idempotent"
@@ -141,7 +203,11 @@ mod tests {
             return;
         }
         let d = scratch("foreign");
-        let p = touch(&d, "rtmaster_node.0_10_0.global_mgmt", 0o666);
+        let p = touch(
+            &d,
+            &format!("{}node.0_10_0.global_mgmt", iceoryx2_file_prefix()),
+            0o666,
+        );
         std::os::unix::fs::chown(&p, Some(65534), Some(65534)).unwrap();
         let e = refuse_foreign_segments(&d).unwrap_err();
         assert!(e.contains(&p.display().to_string()), "{e}");
@@ -155,10 +221,13 @@ mod tests {
     }
 
     #[test]
-    fn the_iceoryx2_config_carries_our_prefix() {
-        assert_eq!(
-            iceoryx2_config().global.prefix.to_string(),
-            ICEORYX2_FILE_PREFIX
-        );
+    fn the_iceoryx2_config_carries_this_users_prefix_and_root() {
+        let cfg = iceoryx2_config().unwrap();
+        let prefix = cfg.global.prefix.to_string();
+        assert_eq!(prefix, format!("rtmaster_{}_", my_uid()));
+        let root = cfg.global.root_path().to_string();
+        assert_eq!(root, format!("/tmp/rtmaster-{}/iceoryx2/", my_uid()));
+        let meta = std::fs::symlink_metadata(runtime_dir().unwrap()).unwrap();
+        assert_eq!(meta.permissions().mode() & 0o777, 0o700);
     }
 }
