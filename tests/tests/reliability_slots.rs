@@ -108,7 +108,12 @@ fn second_emulator_for_a_served_slot_is_refused_and_a_dead_owners_slot_is_taken_
     );
     let _ = rtmaster().args(["stop", "--prefix", &prefix]).output();
     let (st, _) = d.wait_timeout(Duration::from_secs(10));
-    assert!(st.success(), "{}", d.stderr_text());
+    assert_eq!(
+        st.code(),
+        Some(3),
+        "stopped on request: {}",
+        d.stderr_text()
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 

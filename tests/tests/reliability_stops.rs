@@ -19,7 +19,7 @@ fn all_enabled(prefix: &str) -> bool {
 }
 
 /// SIGHUP (terminal gone) and SIGQUIT stop the daemon as SIGTERM does: the last frames request
-/// SAFE-OP, the log is finished, exit 0. Both killed it on the spot before.
+/// SAFE-OP, the log is finished, exit 3 (stopped on request). Both killed it on the spot before.
 #[test]
 fn sighup_and_sigquit_stop_the_daemon_in_order() {
     let _serial = serial();
@@ -70,8 +70,8 @@ fn sighup_and_sigquit_stop_the_daemon_in_order() {
         );
         assert_eq!(
             st.code(),
-            Some(0),
-            "orderly stop exits 0: {}",
+            Some(3),
+            "as SIGTERM: stopped on request (exit 3): {}",
             d.stderr_text()
         );
         assert!(

@@ -194,7 +194,11 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
         .unwrap_or_default();
     for (i, j) in joints.iter().enumerate() {
         let line = emulator_rt.get(i).filter(|l| !l.is_empty());
-        let _ = writeln!(out, "rt {j}: {}", line.map_or("not reported", String::as_str));
+        let _ = writeln!(
+            out,
+            "rt {j}: {}",
+            line.map_or("not reported", String::as_str)
+        );
     }
     out.push_str(&summary.render_log());
     write_results(&out)?;
