@@ -101,7 +101,42 @@ fn new_instance_id() -> u64 {
     id.max(1)
 }
 
+/// Set by `rtmaster launch` to its pid for the emulators it starts (`daemon/src/launch/children.rs`).
+pub const LAUNCH_PID_ENV: &str = "RTMASTER_LAUNCH_PID";
+
+/// Started by `launch`: stop (SIGTERM, handled like any stop) when the parent process dies, so a
+/// killed `launch` leaves no emulator on the bus. Set here, after exec, rather than between fork
+/// and exec in `launch`: that would need a `pre_exec` closure, which makes `launch` fork while its
+/// RT thread runs (see `children.rs`). If `launch` died before this point, nobody would stop us:
+/// refuse to start. (Behind an `--emulator` wrapper, the parent is the wrapper; `launch` signals
+/// the wrapper's whole process group.)
+fn stop_with_launch() -> Result<(), String> {
+    let Ok(v) = std::env::var(LAUNCH_PID_ENV) else {
+        return Ok(());
+    };
+    let pid: libc::pid_t = v
+        .parse()
+        .map_err(|_| format!("environment {LAUNCH_PID_ENV}={v:?}: not a process id"))?;
+    // SAFETY: prctl with PR_SET_PDEATHSIG takes a signal number only.
+    if unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) } != 0 {
+        return Err(format!(
+            "prctl(PR_SET_PDEATHSIG): {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    // SAFETY: signal 0 only checks that the process exists.
+    let alive = unsafe { libc::kill(pid, 0) } == 0
+        || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
+    if !alive {
+        return Err(format!(
+            "rtmaster launch (pid {pid}, {LAUNCH_PID_ENV}) is gone: nobody would stop this emulator"
+        ));
+    }
+    Ok(())
+}
+
 fn run(args: Args) -> Result<(), String> {
+    stop_with_launch()?;
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(p) = args.prefix {
         cfg.bus.service_prefix = p;

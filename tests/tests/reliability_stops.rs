@@ -323,3 +323,69 @@ fn an_unprivileged_user_runs_after_root_on_a_prefix_of_its_own() {
     assert!(own.is_dir(), "nobody's bus lives in its own runtime folder");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The processes whose parent is `pid` (from /proc, as `ps` reads them).
+fn children_of(pid: i32) -> Vec<i32> {
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    procs
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|&p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                .and_then(|s| {
+                    let rest = &s[s.rfind(')')? + 1..];
+                    rest.split_whitespace().nth(1)?.parse::<i32>().ok()
+                })
+                == Some(pid)
+        })
+        .filter(|&p| alive(p))
+        .collect()
+}
+
+/// `launch` SIGKILLed mid-run (no chance to stop anything): its emulators stop by themselves
+/// (each set `PR_SET_PDEATHSIG` on itself, told launch's pid; launch starts them with
+/// `posix_spawn`, never `fork`, so it cannot set it for them).
+#[test]
+fn a_killed_launch_leaves_no_emulator_running() {
+    let dir = temp_dir("rel_killed_launch");
+    let prefix = unique_prefix("rel_killed_launch");
+    let mut launch = Watched::spawn(
+        "launch",
+        rtmaster()
+            .args(["launch", "--duration", "30", "--prefix", &prefix])
+            .arg("--log-dir")
+            .arg(dir.join("logs")),
+    );
+    let emulators = poll(Duration::from_secs(20), || {
+        let c = children_of(launch.pid());
+        (c.len() == joint_names().len()).then_some(c)
+    })
+    .unwrap_or_else(|| panic!("6 emulators started: {}", launch.stderr_text()));
+    assert!(
+        poll(Duration::from_secs(20), || all_enabled(&prefix)
+            .then_some(()))
+        .is_some(),
+        "running: {}",
+        launch.stderr_text()
+    );
+    launch.signal(libc::SIGKILL);
+    let _ = launch.wait_timeout(Duration::from_secs(5));
+    let left = poll(Duration::from_secs(5), || {
+        emulators.iter().all(|&p| !alive(p)).then_some(())
+    });
+    let running: Vec<i32> = emulators.iter().copied().filter(|&p| alive(p)).collect();
+    for &p in &running {
+        // SAFETY: cleaning up what the test started.
+        unsafe { libc::kill(p, libc::SIGKILL) };
+    }
+    eprintln!(
+        "MEASURED killed launch: {} emulators, {} still running 5 s after",
+        emulators.len(),
+        running.len()
+    );
+    assert!(left.is_some(), "emulators still running: {running:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}

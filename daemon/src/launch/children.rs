@@ -5,8 +5,15 @@
 //! Each child leads a process group of its own, and every stop signals the whole group: an
 //! `--emulator` wrapper that ignores SIGTERM (or forks the real emulator) cannot leave the real
 //! emulator running on the bus. The group id stays reserved while its leader is unreaped, so the
-//! leader is reaped only after the group is empty (or killed). A child also gets SIGTERM if
-//! `launch` itself dies without stopping it (`PR_SET_PDEATHSIG`).
+//! leader is reaped only after the group is empty (or killed). An emulator also stops if `launch`
+//! itself dies without stopping it: it is told launch's pid ([`LAUNCH_PID_ENV`]) and sets
+//! `PR_SET_PDEATHSIG` on itself (`joint-emulator/src/lib.rs`).
+//!
+//! Children are started with `posix_spawn` (what `Command` uses when no `pre_exec` closure is
+//! given; the process group is a spawn attribute), never `fork`: this process's RT thread runs
+//! its loop by then, and a fork write-protects every private page of the process for
+//! copy-on-write, so each page the loop wrote first after the fork (the log queue's slots, as the
+//! ring advanced) cost it a page fault: ≈ 300 in the first steady-state second (issue 13).
 
 use crate::master::board::Board;
 use std::io::{BufRead, BufReader, Write};
@@ -15,6 +22,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// Gives an emulator launch's pid, so that it stops when launch dies.
+use joint_emulator::LAUNCH_PID_ENV;
 
 /// What an emulator prints before its `RtReport` line.
 const RT_MARK: &str = ": rt: ";
@@ -58,21 +68,11 @@ impl Children {
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }
-        cmd.args(extra).stderr(Stdio::piped()).process_group(0);
-        let parent = std::process::id() as libc::pid_t;
-        // SAFETY: runs in the forked child before exec and makes only async-signal-safe calls.
-        unsafe {
-            cmd.pre_exec(move || {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                // launch died between fork and prctl: nobody will stop this child.
-                if libc::getppid() != parent {
-                    libc::_exit(1);
-                }
-                Ok(())
-            });
-        }
+        // No `pre_exec` here: it would make `Command` fork (see the module doc).
+        cmd.args(extra)
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .env(LAUNCH_PID_ENV, std::process::id().to_string());
         let mut child = cmd
             .spawn()
             .map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;
