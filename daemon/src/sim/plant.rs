@@ -168,6 +168,8 @@ impl LegPlant {
             let own = self.state.joints[s];
             out[s] = Some(JointReply {
                 master_id: h.master_id,
+                // One process for the whole simulated bus, never restarted.
+                instance_id: 1,
                 frame_rx_ns: h.sync_time_ns,
                 reply_tx_ns: h.sync_time_ns,
                 tx: TxPdo {
