@@ -373,7 +373,8 @@ fn markdown_table(cfg: &Config, rows: &[(String, SimOutcome)]) -> String {
         for c in cells {
             let _ = write!(s, " {c} |");
         }
-        let gains = if o.divergence.is_none() {
+        // A law without an inertia estimate (PD + gravity compensation) has no M̄ to show.
+        let gains = if o.divergence.is_none() && o.kind != ControllerKind::PdGravity {
             o.table
                 .joints
                 .iter()
