@@ -2,6 +2,7 @@
 
 mod launch;
 mod master;
+mod ops;
 mod sdnotify;
 mod sim;
 mod sweep;
@@ -45,9 +46,19 @@ enum Command {
     #[command(arg_required_else_help = true)]
     Config(ConfigArgs),
     /// Ask the running daemon for joint states, WKC, latency and misses.
-    Status(master::StatusArgs),
+    Status(ops::StatusArgs),
     /// Ask the running daemon to stop (joints to SAFE-OP, log finished).
     Stop(master::StatusArgs),
+    /// Who is on the bus: bus index, leg, identity, AL and CiA 402 state of each joint.
+    Slaves(ops::SlavesArgs),
+    /// The latest cycle's process data: RxPDO and TxPDO fields, control/statusword decoded.
+    Pdo(ops::PdoArgs),
+    /// Acknowledge a joint's drive fault or AL error, end its hold, bring it back to OP.
+    Reset(ops::ResetArgs),
+    /// Hold a joint in INIT, PRE-OP or SAFE-OP (torque off), or release it back to OP.
+    State(ops::StateArgs),
+    /// Read the controller parameters; --set changes those safe to change at runtime.
+    Gains(ops::GainsArgs),
     /// One joint's emulator, as the `joint-emulator` binary: what `launch` starts per joint.
     #[command(hide = true)]
     JointEmulator(joint_emulator::Args),
@@ -83,7 +94,19 @@ fn end_quietly_on_closed_stdout() {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help, version and usage errors, cut to the terminal's width (issue 16).
+        Err(e) => {
+            let text = ops::width::wrap_help(&e.render().to_string(), ops::width::columns());
+            if e.use_stderr() {
+                eprint!("{text}");
+            } else {
+                print!("{text}");
+            }
+            return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
+        }
+    };
     let result: Result<(), master::Exit> = match cli.command {
         // Prints and exits as the standalone binary does (its own error prefix).
         Command::JointEmulator(a) => return joint_emulator::main(a),
@@ -99,13 +122,18 @@ fn main() -> ExitCode {
         Command::Salvage(a) => logger::salvage::main(a).map_err(master::Exit::from),
         Command::LogSelftest(a) => logger::selftest::main(a).map_err(master::Exit::from),
         Command::Config(a) => config_main(a).map_err(master::Exit::from),
-        Command::Status(a) => master::status_main(a).map_err(master::Exit::from),
+        Command::Status(a) => ops::status_main(a).map_err(master::Exit::from),
         Command::Stop(a) => master::stop_main(a).map_err(master::Exit::from),
+        Command::Slaves(a) => ops::slaves_main(a).map_err(master::Exit::from),
+        Command::Pdo(a) => ops::pdo_main(a).map_err(master::Exit::from),
+        Command::Reset(a) => ops::reset_main(a).map_err(master::Exit::from),
+        Command::State(a) => ops::state_main(a).map_err(master::Exit::from),
+        Command::Gains(a) => ops::gains_main(a).map_err(master::Exit::from),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("rtmaster: error: {}", e.reason);
+            eprint!("{}", ops::width::err_wrap("rtmaster: error: ", &e.reason));
             ExitCode::from(e.code)
         }
     }

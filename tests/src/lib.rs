@@ -420,19 +420,13 @@ pub fn wkc_counts(table: &str) -> Option<[u64; 4]> {
     (n.len() >= 4).then(|| [n[0], n[1], n[2], n[3]])
 }
 
-/// The "rejected" column of `joint`'s row in the status table.
+/// The "rejected" column of `joint`'s row in the status table's counters (its second table:
+/// joint, misses now, misses, lost, recovered, rejected).
 pub fn rejected_frames(table: &str, joint: &str) -> Option<u64> {
     let row = table
         .lines()
-        .find(|l| l.split_whitespace().next() == Some(joint))?;
-    let cols: Vec<&str> = row.split_whitespace().collect();
-    // joint AL CiA402(several words) ALcode error miss missTot lost recov rejected [LOST]
-    let end = if cols.last() == Some(&"LOST") {
-        cols.len() - 1
-    } else {
-        cols.len()
-    };
-    cols.get(end - 1)?.parse().ok()
+        .rfind(|l| l.split_whitespace().next() == Some(joint))?;
+    row.split_whitespace().last()?.parse().ok()
 }
 
 /// VmRSS in KiB and the number of open descriptors of `pid`.

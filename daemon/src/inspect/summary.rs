@@ -327,7 +327,7 @@ fn level_name(level: u8) -> &'static str {
 
 fn pct(p: &Percentiles) -> String {
     format!(
-        "p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1} us",
+        "p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1} µs",
         p.p50, p.p99, p.p99_9, p.max
     )
 }

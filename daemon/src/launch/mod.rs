@@ -140,10 +140,10 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
         if tty && last_print.elapsed() > Duration::from_millis(200) {
             last_print = Instant::now();
             let kc = board.control_cycle.load(Relaxed);
+            // One line that fits 80 columns, rewritten in place (issue 16).
             eprint!(
-                "\r{:>7.1} s  cycle {:>8}  control {:>6.1}/{:.1} s  WKC ok {:>8} incomplete {:>5} zero {:>5}  misses {:>4}  worst latency {:>6.0} µs   ",
+                "\r{:>5.1} s control {:>5.1}/{:.0} s WKC ok {:>6} inc {:>3} zero {:>3} miss {:>3} max {:>4.0} µs",
                 start.elapsed().as_secs_f64(),
-                board.cycle.load(Relaxed),
                 kc as f64 * 1e-3,
                 total as f64 * 1e-3,
                 board.wkc_complete.load(Relaxed),
@@ -194,11 +194,8 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
         .unwrap_or_default();
     for (i, j) in joints.iter().enumerate() {
         let line = emulator_rt.get(i).filter(|l| !l.is_empty());
-        let _ = writeln!(
-            out,
-            "rt {j}: {}",
-            line.map_or("not reported", String::as_str)
-        );
+        let rt = line.map_or("not reported", String::as_str);
+        out.push_str(&crate::ops::width::wrap(&format!("rt {j}: "), rt, 80, 4));
     }
     out.push_str(&summary.render_log());
     write_results(&out)?;

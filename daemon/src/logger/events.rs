@@ -47,6 +47,9 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
         EventKind::QuickStop if ev.value == 1.0 => {
             format!("quick stop of the other joints ({joint}'s drive faulted)")
         }
+        EventKind::QuickStop if ev.value == 2.0 => {
+            format!("quick stop of the other joints ({joint} held by an operator command)")
+        }
         EventKind::QuickStop => format!("quick stop of the other joints ({joint} lost)"),
         EventKind::BusStall if ev.value2 == 1.0 => format!(
             "bus or host stall: every joint silent for {} cycles, all lost",
@@ -61,7 +64,7 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
             ev.value as u16, ev.value2 as u16
         ),
         EventKind::DeadlineMissed => format!(
-            "deadline missed: {} cycle(s) skipped, woke {:.1} us late",
+            "deadline missed: {} cycle(s) skipped, woke {:.1} µs late",
             ev.value,
             ev.value2 / 1000.0
         ),
@@ -74,6 +77,24 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
             format!("real-time setting {} refused by the system", ev.value)
         }
         EventKind::LogWriteFailed => format!("log write failed (errno {})", ev.value),
+        EventKind::OperatorCommand => {
+            let what = rtmaster_shared::bus::describe_operator(ev.value as u8, ev.value2);
+            if joint.is_empty() {
+                what
+            } else {
+                format!("{joint}: {what}")
+            }
+        }
+        EventKind::OperatorRefused => {
+            let why = rtmaster_shared::bus::Refusal::from_u8(ev.value2 as u8)
+                .map_or("refused", |r| r.text());
+            let name = rtmaster_shared::bus::operator_name(ev.value as u8);
+            if joint.is_empty() {
+                format!("operator {name} refused: {why}")
+            } else {
+                format!("{joint}: operator {name} refused: {why}")
+            }
+        }
     }
 }
 
@@ -94,6 +115,8 @@ pub fn kind_name(kind: EventKind) -> &'static str {
         EventKind::Diverged => "Diverged",
         EventKind::RtSettingRefused => "RtSettingRefused",
         EventKind::LogWriteFailed => "LogWriteFailed",
+        EventKind::OperatorCommand => "OperatorCommand",
+        EventKind::OperatorRefused => "OperatorRefused",
     }
 }
 
@@ -207,7 +230,7 @@ mod tests {
             &ev(EventKind::DeadlineMissed, NO_JOINT, 2.0, 1500.0),
             &names,
         );
-        assert_eq!(t, "deadline missed: 2 cycle(s) skipped, woke 1.5 us late");
+        assert_eq!(t, "deadline missed: 2 cycle(s) skipped, woke 1.5 µs late");
     }
 
     #[test]

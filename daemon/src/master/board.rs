@@ -2,9 +2,12 @@
 //! counters, histograms, per-joint states, and the supervisor's identity checks.
 
 use crate::sdnotify::Heartbeat;
+use crossbeam::queue::ArrayQueue;
+use rtmaster_shared::bus::{RxPdo, Tunable, TxPdo};
 use rtmaster_shared::config::MAX_JOINTS;
 use std::sync::atomic::{
-    AtomicBool, AtomicI32, AtomicU8, AtomicU16, AtomicU32, AtomicU64, Ordering::Relaxed,
+    AtomicBool, AtomicI32, AtomicU8, AtomicU16, AtomicU32, AtomicU64, Ordering::Acquire,
+    Ordering::Relaxed, Ordering::Release, fence,
 };
 use std::sync::{Arc, Mutex};
 
@@ -86,6 +89,155 @@ pub struct JointBoard {
     pub rejected_frames: AtomicU64,
     pub position_counts: AtomicU64,
     pub identity: AtomicU8,
+    /// The joint's slot of the last frame and its newest reply (`rtmaster pdo`).
+    pub pdo: PdoSlot,
+    /// Controller parameters in force, f64 bits, indexed by `Tunable as usize - 1`.
+    pub params: [AtomicU64; 5],
+    /// Operator hold (`rtmaster_shared::bus::hold`) and the AL state it keeps. RT thread only.
+    pub hold: AtomicU8,
+    pub hold_al_state: AtomicU8,
+    /// The fault the hold logic last saw (a hold is set once per fault). RT thread only.
+    pub fault_latched: AtomicBool,
+}
+
+/// One joint's RxPDO and TxPDO as a seqlock: the RT thread writes without waiting, a reader retries
+/// until it read both from one cycle.
+#[derive(Default)]
+pub struct PdoSlot {
+    seq: AtomicU64,
+    words: [AtomicU64; 8],
+}
+
+impl PdoSlot {
+    /// RT side (the only writer): a handful of relaxed stores between two sequence bumps.
+    pub fn store(&self, rx: &RxPdo, tx: &TxPdo) {
+        let s = self.seq.load(Relaxed);
+        self.seq.store(s.wrapping_add(1), Relaxed);
+        fence(Release);
+        let w = pack(rx, tx);
+        for (slot, v) in self.words.iter().zip(w) {
+            slot.store(v, Relaxed);
+        }
+        self.seq.store(s.wrapping_add(2), Release);
+    }
+
+    /// Reader side: a consistent pair (spins while the RT thread is mid-write, a few stores long).
+    pub fn load(&self) -> (RxPdo, TxPdo) {
+        loop {
+            let s1 = self.seq.load(Acquire);
+            if s1 & 1 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let w: [u64; 8] = std::array::from_fn(|i| self.words[i].load(Relaxed));
+            fence(Acquire);
+            if self.seq.load(Relaxed) == s1 {
+                return unpack(&w);
+            }
+        }
+    }
+}
+
+fn pack(rx: &RxPdo, tx: &TxPdo) -> [u64; 8] {
+    [
+        rx.cycle,
+        rx.sync_time_ns,
+        u64::from(rx.controlword)
+            | u64::from(rx.modes_of_operation as u8) << 16
+            | u64::from(rx.requested_al_state) << 24
+            | u64::from(rx.target_torque_inc as u32) << 32,
+        tx.cycle,
+        tx.latch_time_ns,
+        u64::from(tx.statusword)
+            | u64::from(tx.mode_display as u8) << 16
+            | u64::from(tx.al_state) << 24
+            | u64::from(tx.al_status_code) << 32
+            | u64::from(tx.error_code) << 48,
+        u64::from(tx.position_actual_inc as u32) | u64::from(tx.velocity_actual_inc_s as u32) << 32,
+        u64::from(tx.torque_actual_inc as u32),
+    ]
+}
+
+fn unpack(w: &[u64; 8]) -> (RxPdo, TxPdo) {
+    let rx = RxPdo {
+        cycle: w[0],
+        sync_time_ns: w[1],
+        controlword: w[2] as u16,
+        modes_of_operation: (w[2] >> 16) as u8 as i8,
+        requested_al_state: (w[2] >> 24) as u8,
+        target_torque_inc: (w[2] >> 32) as u32 as i32,
+    };
+    let tx = TxPdo {
+        cycle: w[3],
+        latch_time_ns: w[4],
+        statusword: w[5] as u16,
+        mode_display: (w[5] >> 16) as u8 as i8,
+        al_state: (w[5] >> 24) as u8,
+        al_status_code: (w[5] >> 32) as u16,
+        error_code: (w[5] >> 48) as u16,
+        position_actual_inc: w[6] as u32 as i32,
+        velocity_actual_inc_s: (w[6] >> 32) as u32 as i32,
+        torque_actual_inc: w[7] as u32 as i32,
+    };
+    (rx, tx)
+}
+
+impl JointBoard {
+    /// RT side: the parameter `t` in force (NaN: not the running controller's).
+    pub fn store_param(&self, t: Tunable, v: f64) {
+        self.params[t as usize - 1].store(v.to_bits(), Relaxed);
+    }
+    pub fn param(&self, t: Tunable) -> f64 {
+        f64::from_bits(self.params[t as usize - 1].load(Relaxed))
+    }
+}
+
+/// An operator command on its way from the supervisor to the RT thread (`commands.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Matches the verdict to the request waiting for it.
+    pub seq: u64,
+    /// `StatusCommand` code.
+    pub command: u8,
+    /// Bus index (`Reset`, `State`).
+    pub joint: u8,
+    /// `State`: AL state code; `SetGain`: `Tunable` code.
+    pub arg: u8,
+    /// `SetGain`: role or `bus::ALL`.
+    pub role: u8,
+    pub value: f64,
+    /// A refusal the supervisor already decided (range, stability bound): the RT thread only logs
+    /// it, so every refusal is an event of the log like every command.
+    pub refused: Option<rtmaster_shared::bus::Refusal>,
+}
+
+/// What the RT thread did with a command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    pub seq: u64,
+    pub refused: Option<rtmaster_shared::bus::Refusal>,
+    /// The cycle the command took effect (or was refused) at.
+    pub cycle: u64,
+}
+
+/// Operator commands in, verdicts out: two preallocated lock-free queues (one producer, one
+/// consumer each). The RT thread pops and pushes without blocking or allocating; a full verdict
+/// queue drops the verdict and the supervisor answers "not taken in time".
+pub struct CommandBus {
+    pub inbox: ArrayQueue<Command>,
+    pub verdicts: ArrayQueue<Verdict>,
+}
+
+/// Commands in flight at most (more wait in the supervisor; an operator types one at a time).
+pub const COMMAND_CAPACITY: usize = 16;
+
+impl Default for CommandBus {
+    fn default() -> Self {
+        CommandBus {
+            inbox: ArrayQueue::new(COMMAND_CAPACITY),
+            verdicts: ArrayQueue::new(COMMAND_CAPACITY),
+        }
+    }
 }
 
 impl JointBoard {
@@ -162,6 +314,8 @@ pub struct Board {
     /// Each emulator's `RtReport` line, by bus index, as `launch` collected it (written by launch's
     /// reader threads, read by the supervisor; never by the RT thread).
     pub emulator_rt: Mutex<Vec<String>>,
+    /// Operator commands to the RT thread and its verdicts.
+    pub commands: CommandBus,
 }
 
 /// Page faults of the RT thread since the steady state began, read from another thread through
@@ -214,6 +368,36 @@ mod tests {
         );
         assert!(major >= before.major && major <= after.major);
         assert_eq!(thread_faults(0), None);
+    }
+
+    #[test]
+    fn pdo_slot_round_trips_every_field() {
+        let rx = RxPdo {
+            cycle: 123_456_789_012,
+            sync_time_ns: 987_654_321,
+            controlword: 0x008F,
+            modes_of_operation: -3,
+            requested_al_state: 0x18,
+            target_torque_inc: -123_456,
+        };
+        let tx = TxPdo {
+            cycle: 123_456_789_011,
+            latch_time_ns: 55,
+            statusword: 0x1237,
+            mode_display: 10,
+            al_state: 0x14,
+            al_status_code: 0x001B,
+            error_code: 0x8130,
+            position_actual_inc: -7_000_000,
+            velocity_actual_inc_s: -1,
+            torque_actual_inc: i32::MIN,
+        };
+        let slot = PdoSlot::default();
+        slot.store(&rx, &tx);
+        assert_eq!(slot.load(), (rx, tx));
+        let b = JointBoard::default();
+        b.store_param(Tunable::Delta, 0.25);
+        assert_eq!(b.param(Tunable::Delta), 0.25);
     }
 
     #[test]

@@ -9,6 +9,10 @@
 // Joint state lives in parallel fixed-size arrays indexed by bus order; index loops read best here.
 #![allow(clippy::needless_range_loop)]
 
+// Operator commands at the cycle boundary; a child module so it works on the loop's own state.
+#[path = "commands.rs"]
+pub(super) mod commands;
+
 use super::alloc_probe::{self, AllocCount};
 use super::board::{Board, identity, phase};
 use super::joints::{JointTrack, Seen, Want};
@@ -708,6 +712,7 @@ impl<'a, T: Transport> Master<'a, T> {
                 self.control_k = self.control_start.map(|s| self.k - s);
             }
         }
+        self.apply_commands();
     }
 
     /// The start-up walk: everyone to "switched on"; control begins when every joint is ready.

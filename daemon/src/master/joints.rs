@@ -19,6 +19,9 @@ pub enum Want {
     QuickStop,
     /// End of the run: SAFE-OP, voltage off.
     Shutdown,
+    /// Operator hold (`rtmaster state`, a drive fault kept for `rtmaster reset`): voltage off, AL
+    /// state walked to this one and kept, an error left unacknowledged (`commands.rs`).
+    Hold(AlState),
 }
 
 /// Result of reading this cycle's reply.
@@ -151,6 +154,9 @@ impl JointTrack {
     fn command_inner(&self, want: Want, identity_state: u8, may_enter_op: bool) -> (u16, u8) {
         if want == Want::Init || self.last.is_none() {
             return (cw::DISABLE_VOLTAGE, AlState::Init as u8 | AL_ACK_FLAG);
+        }
+        if let Want::Hold(target) = want {
+            return super::cycle::commands::hold_command(self, target, identity_state);
         }
         let al = self.al().unwrap_or(AlState::Init);
         if want == Want::Shutdown {

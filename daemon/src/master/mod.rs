@@ -14,7 +14,7 @@ mod transport;
 mod sink;
 mod supervisor;
 
-pub use client::{StatusArgs, status_main, stop_main};
+pub use client::{StatusArgs, stop_main};
 
 use board::Board;
 pub use cycle::{Injections, MAX_STALLS, Master, RunParams};
@@ -72,6 +72,7 @@ pub struct Args {
     /// Trajectory time, s (default: `cycle.duration_s`).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Scenario (default: the configuration's `scenario`): paper = gravity × 0.1, upright = full.
     #[arg(long, value_enum)]
     pub scenario: Option<ScenarioArg>,
     /// Service prefix (overrides `bus.service_prefix`).
@@ -265,6 +266,8 @@ pub struct RunSummary {
     /// RT thread page faults in the steady-state loop / over the whole loop.
     pub faults_steady: PageFaults,
     pub faults_loop: PageFaults,
+    /// Bus order, for the events' sentences.
+    pub joint_names: Vec<String>,
 }
 
 impl RunSummary {
@@ -320,19 +323,20 @@ impl RunSummary {
         let cycles = l.cycles_written.max(1) as f64;
         let cpu_us = l.logger_cpu_ns as f64 / 1e3 / cycles;
         let rate_hz = 1e9 / self.period_ns.max(1) as f64;
+        // One fact per line, each within 80 columns (issue 16); `log: PATH` stays first.
         format!(
-            "log: {} ({} files, {} cycles, {:.1} MB, {:.0} B/cycle; logger CPU {:.2} µs/cycle = \
-             {:.2} % of a core at {:.0} Hz, queue high-water {}, drops {})\n",
+            "log: {}\n  {} files, {} cycles, {:.1} MB, {:.0} B/cycle, queue high-water {}, \
+             drops {}\n  logger CPU {:.2} µs/cycle = {:.2} % of a core at {:.0} Hz\n",
             self.log_path,
             l.files.len(),
             l.cycles_written,
             l.bytes_written as f64 / 1e6,
             l.bytes_written as f64 / cycles,
+            l.queue_high_water,
+            l.cycle_drops + l.event_drops,
             cpu_us,
             cpu_us * rate_hz / 1e4,
-            rate_hz,
-            l.queue_high_water,
-            l.cycle_drops + l.event_drops
+            rate_hz
         )
     }
 
@@ -340,8 +344,12 @@ impl RunSummary {
         let us = |ns: u64| ns as f64 / 1000.0;
         let total = self.wkc.iter().sum::<u64>().max(1) as f64;
         let sim_s = self.control_cycles as f64 * self.period_ns as f64 * 1e-9;
+        // Each line within 80 columns (issue 16); the words scripts and bench/ look for
+        // ("WKC complete", "wake latency", "steady-state loop over N cycles: K allocator calls;",
+        // "page faults of the RT thread: A minor / B major in the steady-state loop", "events:")
+        // stay at the start of their line.
         let mut s = format!(
-            "{} clock, {}: {} cycles ({} control cycles, {:.3} s of trajectory) in {:.3} s wall",
+            "{} clock, {}: {} cycles ({} control cycles, {:.3} s of trajectory)\n  in {:.3} s wall",
             self.clock.as_str(),
             self.kind.as_str(),
             self.cycles,
@@ -353,7 +361,7 @@ impl RunSummary {
             s += &format!(" ({:.2}× real time)", sim_s / self.control_wall_s);
         }
         s += &format!(
-            "\nWKC complete {:.3} % ({}), incomplete {}, zero {}; missed deadlines {}; log drops {}\n",
+            "\nWKC complete {:.3} % ({}), incomplete {}, zero {}; missed deadlines {};\n  log drops {}\n",
             100.0 * self.wkc[0] as f64 / total,
             self.wkc[0],
             self.wkc[1],
@@ -363,7 +371,8 @@ impl RunSummary {
         );
         if self.clock == ClockMode::Realtime {
             s += &format!(
-                "wake latency p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs; reply round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs\n",
+                "wake latency p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs\n\
+                 reply round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs\n",
                 us(self.latency_ns[0]),
                 us(self.latency_ns[1]),
                 us(self.latency_ns[2]),
@@ -381,25 +390,30 @@ impl RunSummary {
             us(self.compute_ns[2])
         );
         s += &format!(
-            "steady-state loop over {} cycles: {} allocator calls; {} small allocations iceoryx2 made per loan were served from the preallocated stash\n",
+            "steady-state loop over {} cycles: {} allocator calls;\n  {} iceoryx2 per-loan \
+             allocations served from the preallocated stash\n",
             self.armed_cycles, self.alloc_system_calls, self.alloc_stash_hits
         );
         s += &format!(
-            "page faults of the RT thread: {} minor / {} major in the steady-state loop, {} / {} over the whole loop\n",
+            "page faults of the RT thread: {} minor / {} major in the steady-state loop,\n  \
+             {} / {} over the whole loop\n",
             self.faults_steady.minor,
             self.faults_steady.major,
             self.faults_loop.minor,
             self.faults_loop.major
         );
         s += &format!(
-            "events: {} joint lost, {} recovered, {} quick stops, {} deadline-miss reports, {} controller faults\n",
+            "events: {} joint lost, {} recovered, {} quick stops, {} deadline-miss reports,\n  \
+             {} controller faults, {} operator commands ({} refused)\n",
             self.count(EventKind::JointLost),
             self.count(EventKind::JointRecovered),
             self.count(EventKind::QuickStop),
             self.count(EventKind::DeadlineMissed),
-            self.count(EventKind::ControllerFault)
+            self.count(EventKind::ControllerFault),
+            self.count(EventKind::OperatorCommand),
+            self.count(EventKind::OperatorRefused)
         );
-        s += &format!("rt: {}\n", self.rt_settings);
+        s += &crate::ops::width::wrap("rt: ", &self.rt_settings, 80, 4);
         s
     }
 
@@ -415,14 +429,17 @@ impl RunSummary {
             } else {
                 e.joint.to_string()
             };
+            // The sentence (joint names, as in the log and `inspect`), then the codes for scripts.
+            let text = crate::logger::event_text(e, &self.joint_names);
+            s += &crate::ops::width::wrap(&format!("cycle {}: ", e.cycle), &text, 80, 4);
             s += &format!(
-                "event: cycle={} kind={:?} joint={joint} value={} value2={}\n",
+                "  event: cycle={} kind={:?} joint={joint} value={} value2={}\n",
                 e.cycle, e.kind, e.value, e.value2
             );
         }
         if self.events.not_kept > 0 {
             s += &format!(
-                "event: {} more events not kept in memory (all are in the log's /rosout)\n",
+                "{} more events not kept in memory (all are in the log: rtmaster inspect)\n",
                 self.events.not_kept
             );
         }
@@ -745,6 +762,7 @@ pub fn start(
                 rt_settings,
                 faults_steady: out.faults_steady,
                 faults_loop: out.faults_loop,
+                joint_names: cfg.joint_names().map(String::from).collect(),
             })
         })
         .map_err(|e| format!("spawn RT thread: {e}"))?;

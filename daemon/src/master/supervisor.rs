@@ -4,14 +4,14 @@
 //! one that talks to the notification socket: `READY=1` once the bus exists, `STATUS=` on phase
 //! changes, `WATCHDOG=1` only while the RT loop's heartbeat advances, `STOPPING=1` at the end.
 
-use super::board::{Board, identity, phase};
+use super::board::{Board, Command, identity, phase};
 use crate::sdnotify::{Notifier, Watchdog};
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::{
-    Cia402State, Identity, JointStatus, MailboxRequest, ServiceNames, StatusCommand, StatusReply,
-    fixed_str, mailbox_abort,
+    ALL, AlState, Cia402State, Identity, JointStatus, MailboxRequest, Refusal, ServiceNames,
+    StatusCommand, StatusReply, StatusRequest, Tunable, fixed_str, mailbox_abort, outcome,
 };
-use rtmaster_shared::config::Config;
+use rtmaster_shared::config::{Config, DriveFaultReaction, JOINTS_PER_LEG};
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc;
@@ -155,7 +155,7 @@ impl Supervisor {
 
 /// Ask a running daemon who it is (used to name it when refusing a second one).
 pub fn ask_running(names: &ServiceNames) -> Option<StatusReply> {
-    super::client::request(names, StatusCommand::Status, Duration::from_millis(1000)).ok()
+    super::client::status(names, Duration::from_millis(1000)).ok()
 }
 
 /// Keep the first bus error seen for `joint` (a start-up timeout names it as the cause).
@@ -216,6 +216,11 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
             let mut pending: Vec<Option<(Instant, _)>> = (0..names.len()).map(|_| None).collect();
             let mut systemd = Systemd::from_env(&board);
             let mut fds_checked = Instant::now();
+            // What each device said over the mailbox (for `rtmaster slaves`), and the operator
+            // commands waiting for the RT thread's verdict.
+            let mut device_ids = vec![Identity::default(); names.len()];
+            let mut waiting = Vec::new();
+            let mut seq = 0u64;
             loop {
                 systemd.poll(&board, &info);
                 // A process at its descriptor limit fails to connect ports without saying EMFILE;
@@ -242,6 +247,7 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
                             let verdict = if r.abort_code != mailbox_abort::NONE {
                                 identity::UNKNOWN
                             } else {
+                                device_ids[j] = r.identity;
                                 match r.identity.check(&expected[j]) {
                                     Ok(()) => identity::OK,
                                     Err(m) => {
@@ -263,10 +269,58 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
                     }
                 }
                 while let Ok(Some(req)) = server.receive() {
-                    if req.payload().command == StatusCommand::Stop as u8 {
-                        board.stop.store(true, Relaxed);
+                    let q = *req.payload();
+                    match StatusCommand::from_u8(q.command) {
+                        Some(StatusCommand::Status) | None => {
+                            let _ = req.send_copy(snapshot(&board, &info, &cfg, &device_ids));
+                        }
+                        Some(StatusCommand::Stop) => {
+                            board.stop.store(true, Relaxed);
+                            let _ = req.send_copy(snapshot(&board, &info, &cfg, &device_ids));
+                        }
+                        Some(_) => {
+                            seq += 1;
+                            let refused = prejudge(&cfg, &info, &board, &q);
+                            let c = Command {
+                                seq,
+                                command: q.command,
+                                joint: q.joint,
+                                arg: q.arg,
+                                role: q.role,
+                                value: q.value,
+                                refused: refused.as_ref().map(|r| r.0),
+                            };
+                            if board.commands.inbox.push(c).is_err() {
+                                let mut r = snapshot(&board, &info, &cfg, &device_ids);
+                                answer(&mut r, &cfg, &q, Some((Refusal::NotTaken, "the command queue is full".into())), None);
+                                let _ = req.send_copy(r);
+                            } else {
+                                waiting.push((seq, Instant::now(), q, refused.map(|r| r.1), req));
+                            }
+                        }
                     }
-                    let _ = req.send_copy(snapshot(&board, &info, &names));
+                }
+                // Verdicts of the RT thread: the command took effect (or was refused) at a cycle.
+                while let Some(v) = board.commands.verdicts.pop() {
+                    if let Some(i) = waiting.iter().position(|w| w.0 == v.seq) {
+                        let (_, _, q, detail, req) = waiting.swap_remove(i);
+                        let mut r = snapshot(&board, &info, &cfg, &device_ids);
+                        let why = v.refused.map(|x| (x, detail.unwrap_or_default()));
+                        answer(&mut r, &cfg, &q, why, Some(v.cycle));
+                        let _ = req.send_copy(r);
+                    }
+                }
+                let mut i = 0;
+                while i < waiting.len() {
+                    if waiting[i].1.elapsed() > COMMAND_TIMEOUT {
+                        let (_, _, q, _, req) = waiting.swap_remove(i);
+                        let mut r = snapshot(&board, &info, &cfg, &device_ids);
+                        let detail = format!("no verdict within {} ms", COMMAND_TIMEOUT.as_millis());
+                        answer(&mut r, &cfg, &q, Some((Refusal::NotTaken, detail)), None);
+                        let _ = req.send_copy(r);
+                    } else {
+                        i += 1;
+                    }
                 }
                 if board.phase.load(Relaxed) == phase::FINISHED {
                     systemd.stopping();
@@ -286,7 +340,188 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
     }
 }
 
-pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply {
+/// Longest wait for the RT thread's verdict on a command (it takes one per cycle boundary).
+const COMMAND_TIMEOUT: Duration = Duration::from_millis(1000);
+
+/// The joints a `gains --set` request touches, by bus index.
+fn gain_joints(cfg: &Config, role: u8) -> Vec<usize> {
+    (0..cfg.joint_count())
+        .filter(|j| role == ALL || j % JOINTS_PER_LEG == role as usize)
+        .collect()
+}
+
+/// The smallest 2·J_eff of `role`'s joints over the trajectory and where the legs stand now: the
+/// stability bound of a constant M̄ (docs/control-notes.md; `sim`'s divergence check uses it).
+fn stability_bound_kgm2(cfg: &Config, board: &Board, role: usize) -> f64 {
+    use rtmaster_shared::model::{Encoder, LegModel};
+    let model = LegModel::from_config(cfg);
+    let amplitude = rtmaster_shared::units::deg_to_rad(cfg.trajectory.amplitude_deg);
+    let mut qs: Vec<nalgebra::Vector3<f64>> = (0..=20)
+        .map(|i| nalgebra::Vector3::repeat(amplitude * f64::from(i) / 20.0))
+        .collect();
+    for leg in 0..cfg.legs.len() {
+        qs.push(nalgebra::Vector3::from_fn(|i, _| {
+            let j = leg * JOINTS_PER_LEG + i;
+            let counts = board.joints[j].position_counts.load(Relaxed) as u32 as i32;
+            Encoder::for_joint(cfg, j).angle_rad(counts)
+        }));
+    }
+    qs.iter()
+        .map(|q| 2.0 * model.effective_inertia_kgm2(q, role))
+        .filter(|b| b.is_finite())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// What the supervisor can judge itself before the RT thread sees a command: the request's form,
+/// the configuration's ranges (the same validation as a file), the stability bound. The refusal
+/// still goes to the RT thread, which logs it.
+fn prejudge(
+    cfg: &Config,
+    info: &RunInfo,
+    board: &Board,
+    q: &StatusRequest,
+) -> Option<(Refusal, String)> {
+    let command = StatusCommand::from_u8(q.command)?;
+    if command != StatusCommand::SetGain {
+        return (q.joint as usize >= cfg.joint_count()).then(|| {
+            (
+                Refusal::BadRequest,
+                format!("no joint at bus index {}", q.joint),
+            )
+        });
+    }
+    let Some(t) = Tunable::from_u8(q.arg) else {
+        return Some((Refusal::BadRequest, format!("no parameter {}", q.arg)));
+    };
+    if q.role != ALL && (!t.per_role() || q.role as usize >= JOINTS_PER_LEG) {
+        return Some((
+            Refusal::BadRequest,
+            format!("no role {} for {}", q.role, t.key()),
+        ));
+    }
+    let kind = if info.controller == 0 {
+        "tdc"
+    } else {
+        "st-tdc"
+    };
+    if let Some(k) = t.controller()
+        && k != info.controller
+    {
+        return Some((
+            Refusal::OtherController,
+            format!(
+                "{} belongs to {}; the daemon runs {kind}",
+                t.key(),
+                if k == 0 { "tdc" } else { "st-tdc" }
+            ),
+        ));
+    }
+    let v = q.value;
+    let roles: Vec<usize> = if q.role == ALL {
+        (0..JOINTS_PER_LEG).collect()
+    } else {
+        vec![q.role as usize]
+    };
+    let mut trial = cfg.clone();
+    for &r in &roles {
+        match t {
+            Tunable::LambdaPerS => trial.controller.lambda_per_s = v,
+            Tunable::TdcGainKgm2 => trial.controller.tdc.gain_kgm2[r] = v,
+            Tunable::Kappa => trial.controller.st_tdc.kappa[r] = v,
+            Tunable::Delta => trial.controller.st_tdc.delta[r] = v,
+            Tunable::GainCeilingKgm2 => trial.controller.st_tdc.gain_ceiling_kgm2[r] = v,
+        }
+    }
+    if let Err(e) = trial.validate("gains --set") {
+        return Some((Refusal::OutOfRange, e.to_string()));
+    }
+    if t == Tunable::GainCeilingKgm2 && v == 0.0 {
+        return Some((
+            Refusal::RemovesCeiling,
+            "0 means no ceiling, and the law without one ratchets its gain past the stability \
+             bound (docs/design.md item 2); set it in the configuration to run that way"
+                .into(),
+        ));
+    }
+    if matches!(t, Tunable::TdcGainKgm2 | Tunable::GainCeilingKgm2) {
+        for &r in &roles {
+            let bound = stability_bound_kgm2(cfg, board, r);
+            if v >= bound {
+                let role = ["hip", "knee", "ankle"][r];
+                return Some((
+                    Refusal::AboveStabilityBound,
+                    format!(
+                        "{v} kg m² is at or above the {role}'s 2 J_eff = {bound:.4} kg m² \
+                         (smallest over the trajectory and the legs' positions now)"
+                    ),
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// Fill the reply's verdict: accepted at `cycle`, or refused with the reason and its detail.
+fn answer(
+    r: &mut StatusReply,
+    cfg: &Config,
+    q: &StatusRequest,
+    refused: Option<(Refusal, String)>,
+    cycle: Option<u64>,
+) {
+    let names: Vec<&str> = cfg.joint_names().collect();
+    let joint = names.get(q.joint as usize).copied().unwrap_or("?");
+    let command = StatusCommand::from_u8(q.command).unwrap_or(StatusCommand::Status);
+    let what = match command {
+        StatusCommand::Reset => format!("reset {joint}"),
+        StatusCommand::State => format!(
+            "state {joint} {}",
+            AlState::from_u8(q.arg).map_or("?", |s| s.as_str())
+        ),
+        _ => match Tunable::from_u8(q.arg) {
+            Some(t) if q.role == ALL || !t.per_role() => format!("{} = {}", t.key(), q.value),
+            Some(t) => format!("{}[{}] = {}", t.key(), q.role, q.value),
+            None => "gains --set ?".into(),
+        },
+    };
+    let at = cycle.map_or(String::new(), |c| format!(" at cycle {c}"));
+    let text = match refused {
+        Some((why, detail)) => {
+            r.outcome = outcome::REFUSED;
+            r.refusal = why as u8;
+            if detail.is_empty() {
+                format!("refused{at}: {what}: {}", why.text())
+            } else {
+                format!("refused{at}: {what}: {}: {detail}", why.text())
+            }
+        }
+        None => {
+            r.outcome = outcome::ACCEPTED;
+            let done = match command {
+                StatusCommand::Reset => format!(
+                    "{joint}'s error acknowledged and hold ended: back to OP, re-entering control"
+                ),
+                StatusCommand::State if q.arg == AlState::Op as u8 => {
+                    format!("{joint}'s hold ended: back to OP, re-entering control")
+                }
+                StatusCommand::State => format!(
+                    "{joint} held in {} with torque off; `rtmaster reset {joint}` ends the hold",
+                    AlState::from_u8(q.arg).map_or("?", |s| s.as_str())
+                ),
+                _ => {
+                    let js: Vec<&str> =
+                        gain_joints(cfg, q.role).iter().map(|&j| names[j]).collect();
+                    format!("{what} for {}", js.join(", "))
+                }
+            };
+            format!("accepted{at}: {done}")
+        }
+    };
+    r.message = fixed_str(&text);
+}
+
+pub fn snapshot(board: &Board, info: &RunInfo, cfg: &Config, ids: &[Identity]) -> StatusReply {
+    let names: Vec<&str> = cfg.joint_names().collect();
     let mut r = StatusReply {
         pid: std::process::id(),
         joint_count: names.len() as u8,
@@ -294,6 +529,8 @@ pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply 
         controller: info.controller,
         phase: board.phase.load(Relaxed),
         master_id: board.master_id.load(Relaxed),
+        on_drive_fault: (cfg.bus.on_drive_fault == DriveFaultReaction::Hold) as u8,
+        control_cycles_planned: cfg.cycle_count(),
         cycle: board.cycle.load(Relaxed),
         control_cycle: board.control_cycle.load(Relaxed),
         period_ns: info.period_ns,
@@ -326,11 +563,28 @@ pub fn snapshot(board: &Board, info: &RunInfo, names: &[String]) -> StatusReply 
     for (j, name) in names.iter().enumerate() {
         let b = &board.joints[j];
         let sw = b.statusword.load(Relaxed);
+        let (rx, tx) = b.pdo.load();
+        let leg = j / JOINTS_PER_LEG;
         r.joints[j] = JointStatus {
             name: fixed_str(name),
+            leg_name: fixed_str(cfg.legs.get(leg).map_or("", |l| l.name.as_str())),
+            leg_index: leg as u8,
+            seen: b.seen.load(Relaxed) as u8,
+            identity_state: b.identity.load(Relaxed),
+            hold: b.hold.load(Relaxed),
+            hold_al_state: b.hold_al_state.load(Relaxed),
+            rx,
+            tx,
+            lambda_per_s: b.param(Tunable::LambdaPerS),
+            gain_kgm2: b.param(Tunable::TdcGainKgm2),
+            kappa: b.param(Tunable::Kappa),
+            delta: b.param(Tunable::Delta),
+            gain_ceiling_kgm2: b.param(Tunable::GainCeilingKgm2),
+            identity: ids.get(j).copied().unwrap_or_default(),
             al_state: b.al_state.load(Relaxed),
             cia402_state: Cia402State::from_statusword(sw) as u8,
-            lost: b.lost.load(Relaxed) as u8,
+            // A joint never seen is "not seen", never lost (its silence is no loss: issue 16).
+            lost: (b.lost.load(Relaxed) && b.seen.load(Relaxed)) as u8,
             statusword: sw,
             al_status_code: b.al_status_code.load(Relaxed),
             error_code: b.error_code.load(Relaxed),

@@ -80,8 +80,8 @@ pub struct Args {
     /// Write the per-cycle trace (t, q_d, q, e, τ, m, s per joint) to this CSV file.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Write MCAP logs into this folder (one session per controller).
-    #[arg(long, value_name = "DIR")]
+    /// Write MCAP logs into this folder (one session per controller); as `run --log-dir`.
+    #[arg(long = "log-dir", alias = "log", value_name = "DIR")]
     pub log: Option<PathBuf>,
     /// Do not write MCAP logs.
     #[arg(long)]

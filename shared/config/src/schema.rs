@@ -281,6 +281,17 @@ pub enum LostJointReaction {
     Continue,
 }
 
+/// What the master does with a drive that reports a fault (AL error or CiA 402 fault).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveFaultReaction {
+    /// Acknowledge it at once and bring the joint back (logged first as `DriveFault`).
+    #[default]
+    Acknowledge,
+    /// Keep the fault, torque off, until an operator's `rtmaster reset JOINT` (docs/operating.md).
+    Hold,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
@@ -289,6 +300,8 @@ pub struct BusConfig {
     /// ridden through with its torque held, as its drive holds it (docs/design.md).
     pub lost_after_silence_ms: u32,
     pub on_joint_lost: LostJointReaction,
+    #[serde(default)]
+    pub on_drive_fault: DriveFaultReaction,
     pub lockstep_reply_timeout_ms: u32,
 }
 

@@ -28,7 +28,8 @@ pub use pdo::{
 };
 pub use physics::PhysicsState;
 pub use status::{
-    JointStatus, NOT_IN_STEADY_STATE, StatusCommand, StatusReply, StatusRequest, fixed_str,
+    ALL, JointStatus, NOT_IN_STEADY_STATE, Refusal, StatusCommand, StatusReply, StatusRequest,
+    Tunable, describe_operator, fixed_str, hold, operator_code, operator_name, outcome,
     read_fixed_str,
 };
 pub use torque::{

@@ -66,6 +66,14 @@ impl JointLaw {
         }
     }
 
+    pub fn lambda_per_s(&self) -> f64 {
+        self.lambda_per_s
+    }
+    /// λ from the next step on (`rtmaster gains --set`; the caller checked the value).
+    pub fn set_lambda_per_s(&mut self, lambda_per_s: f64) {
+        self.lambda_per_s = lambda_per_s;
+    }
+
     /// Forget the history: the next step treats `q_rad` as the last two samples and τ_{k−1} = 0.
     pub fn reset(&mut self, q_rad: f64) {
         self.q_prev = q_rad;

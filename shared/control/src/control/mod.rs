@@ -300,6 +300,14 @@ impl ControllerBank {
         self.ctl.set_applied(j, torque_nm);
     }
 
+    /// Joint j's law, for `rtmaster gains` (read) and its runtime changes (between two steps).
+    pub fn law(&self, j: usize) -> &JointLaw {
+        &self.laws[j]
+    }
+    pub fn law_mut(&mut self, j: usize) -> &mut JointLaw {
+        &mut self.laws[j]
+    }
+
     pub fn gain_kgm2(&self, j: usize) -> f64 {
         self.ctl.gain_kgm2(j)
     }

@@ -139,17 +139,18 @@ impl TrackingTable {
             "{title}  ({} cycles, {:.3} s)\n",
             self.cycles, self.duration_s
         ));
+        // 80 columns (issue 16): joint names are at most 13 characters in the shipped configs.
         s.push_str(&format!(
-            "  {:<15} {:>20} {:>12} {:>11} {:>11} {:>17}\n",
+            "  {:<13} {:>18} {:>8} {:>9} {:>9} {:>16}\n",
             "joint", "RMS e [1e-3 deg]", "RMS ė", "M̄(0.5 s)", "M̄(end)", "peak |e|"
         ));
         s.push_str(&format!(
-            "  {:<15} {:>20} {:>12} {:>11} {:>11} {:>17}\n",
+            "  {:<13} {:>18} {:>8} {:>9} {:>9} {:>16}\n",
             "", "≥0.5 s (0–0.5 s)", "[deg/s]", "[kg m²]", "[kg m²]", "[1e-3 deg] at s"
         ));
         for j in &self.joints {
             s.push_str(&format!(
-                "  {:<15} {:>9.3} ({:>8.3}) {:>12.4} {:>11.5} {:>11.5} {:>9.2} @{:>6.3}\n",
+                "  {:<13} {:>8.3} ({:>7.3}) {:>8.4} {:>9.5} {:>9.5} {:>8.2} @{:>6.3}\n",
                 j.joint,
                 j.rms_error_mdeg,
                 j.rms_error_transient_mdeg,

@@ -175,7 +175,8 @@ pub enum EventKind {
     JointLost = 11,
     /// A lost joint answered again and was brought back (value = cycles it was lost).
     JointRecovered = 12,
-    /// The others were quick-stopped because a joint was lost (value 0) or its drive faulted (1).
+    /// The others were quick-stopped because a joint was lost (value 0), its drive faulted (1) or
+    /// an operator command took it out of control (2).
     QuickStop = 13,
     /// Every joint fell silent at once: a bus or host stall, not joint failures (value = cycles
     /// silent; value2 = 0: ridden through, torques held; 1: it reached the loss budget and every
@@ -196,6 +197,11 @@ pub enum EventKind {
     RtSettingRefused = 40,
     /// The logger failed to write (value = errno if known).
     LogWriteFailed = 50,
+    /// An operator command took effect at this cycle (value = command code, value2 = its argument:
+    /// the AL state asked for, or the new parameter value; `rtmaster_protocol::describe_operator`).
+    OperatorCommand = 60,
+    /// An operator command was refused (value = command code, value2 = refusal code).
+    OperatorRefused = 61,
 }
 
 /// A rare event pushed by the real-time side (or by the supervisor) into the event queue.
