@@ -157,11 +157,9 @@ impl<T: Transport> Master<'_, T> {
             let Some(t) = Tunable::from_u8(c.arg) else {
                 return Some(Refusal::BadRequest);
             };
-            let kind = self.bank.kind() as u8;
-            return t
-                .controller()
-                .is_some_and(|k| k != kind)
-                .then_some(Refusal::OtherController);
+            let kind = self.bank.kind().code();
+            let other = self.bank.law(0).is_none() || t.controller().is_some_and(|k| k != kind);
+            return other.then_some(Refusal::OtherController);
         }
         let j = c.joint as usize;
         if j >= self.n {
@@ -206,7 +204,11 @@ impl<T: Transport> Master<'_, T> {
                     if c.role != ALL && j % JOINTS_PER_LEG != c.role as usize {
                         continue;
                     }
-                    if set_tunable(self.bank.law_mut(j), t, c.value) {
+                    if self
+                        .bank
+                        .law_mut(j)
+                        .is_some_and(|l| set_tunable(l, t, c.value))
+                    {
                         self.emit(
                             EventLevel::Info,
                             EventKind::OperatorCommand,
@@ -278,7 +280,7 @@ impl<T: Transport> Master<'_, T> {
                 .store(rx, &self.joints.tracks[j].last.unwrap_or_default());
             let law = self.bank.law(j);
             for t in Tunable::EVERY {
-                b.store_param(t, tunable(law, t));
+                b.store_param(t, law.map_or(f64::NAN, |l| tunable(l, t)));
             }
         }
     }
@@ -337,18 +339,31 @@ mod tests {
             &cfg,
             rtmaster_shared::config::ControllerKind::StTdc,
         );
-        assert!(set_tunable(st.law_mut(1), Tunable::Kappa, 0.75));
-        assert_eq!(tunable(st.law(1), Tunable::Kappa), 0.75);
-        assert!(!set_tunable(st.law_mut(1), Tunable::TdcGainKgm2, 0.01));
-        assert!(set_tunable(st.law_mut(1), Tunable::LambdaPerS, 30.0));
-        assert_eq!(tunable(st.law(1), Tunable::LambdaPerS), 30.0);
+        let law = st.law_mut(1).expect("a time-delay law");
+        assert!(set_tunable(law, Tunable::Kappa, 0.75));
+        assert!(!set_tunable(law, Tunable::TdcGainKgm2, 0.01));
+        assert!(set_tunable(law, Tunable::LambdaPerS, 30.0));
+        assert_eq!(tunable(st.law(1).unwrap(), Tunable::Kappa), 0.75);
+        assert_eq!(tunable(st.law(1).unwrap(), Tunable::LambdaPerS), 30.0);
         let mut tdc = rtmaster_shared::control::ControllerBank::new(
             &cfg,
             rtmaster_shared::config::ControllerKind::Tdc,
         );
-        assert!(set_tunable(tdc.law_mut(0), Tunable::TdcGainKgm2, 0.02));
+        assert!(set_tunable(
+            tdc.law_mut(0).unwrap(),
+            Tunable::TdcGainKgm2,
+            0.02
+        ));
         assert_eq!(tdc.gain_kgm2(0), 0.02);
-        assert!(!set_tunable(tdc.law_mut(0), Tunable::Delta, 0.1));
-        assert!(tunable(tdc.law(0), Tunable::Delta).is_nan());
+        assert!(!set_tunable(tdc.law_mut(0).unwrap(), Tunable::Delta, 0.1));
+        assert!(tunable(tdc.law(0).unwrap(), Tunable::Delta).is_nan());
+        let pd = rtmaster_shared::control::ControllerBank::new(
+            &cfg,
+            rtmaster_shared::config::ControllerKind::PdGravity,
+        );
+        assert!(
+            pd.law(0).is_none(),
+            "PD + gravity has no time-delay law to tune"
+        );
     }
 }

@@ -399,20 +399,21 @@ fn prejudge(
             format!("no role {} for {}", q.role, t.key()),
         ));
     }
-    let kind = if info.controller == 0 {
-        "tdc"
-    } else {
-        "st-tdc"
+    let name = |code: u8| {
+        rtmaster_shared::config::ControllerKind::from_code(code).map_or("unknown", |k| k.as_str())
     };
-    if let Some(k) = t.controller()
-        && k != info.controller
-    {
+    let theirs = match t.controller() {
+        Some(k) => k == info.controller,
+        None => info.controller <= 1,
+    };
+    if !theirs {
+        let owner = t.controller().map_or("tdc and st-tdc", name);
         return Some((
             Refusal::OtherController,
             format!(
-                "{} belongs to {}; the daemon runs {kind}",
+                "{} belongs to {owner}; the daemon runs {}",
                 t.key(),
-                if k == 0 { "tdc" } else { "st-tdc" }
+                name(info.controller)
             ),
         ));
     }

@@ -143,7 +143,8 @@ impl Tunable {
         self != Tunable::LambdaPerS
     }
 
-    /// The controller it belongs to: 0 TDC, 1 ST-TDC (as `StatusReply::controller`); None: both.
+    /// The controller it belongs to: 0 TDC, 1 ST-TDC (as `StatusReply::controller`); None: both
+    /// time-delay laws (PD + gravity has none of these).
     pub fn controller(self) -> Option<u8> {
         match self {
             Tunable::LambdaPerS => None,
@@ -416,7 +417,7 @@ pub struct StatusReply {
     pub joint_count: u8,
     /// `ClockMode`.
     pub clock: u8,
-    /// 0 = tdc, 1 = st-tdc.
+    /// `ControllerKind::code()` (0 tdc, 1 st-tdc, 2 pd-gravity).
     pub controller: u8,
     /// 0 starting, 1 running the trajectory, 2 stopping, 3 finished.
     pub phase: u8,
@@ -505,11 +506,7 @@ impl StatusReply {
     }
 
     pub fn controller_str(&self) -> &'static str {
-        if self.controller == 0 {
-            "tdc"
-        } else {
-            "st-tdc"
-        }
+        crate::config::ControllerKind::from_code(self.controller).map_or("unknown", |k| k.as_str())
     }
 
     /// The joints of this session, in bus order.

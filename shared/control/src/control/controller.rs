@@ -10,7 +10,7 @@
 //! `ControllerKind` (shared/config/src/schema.rs), its settings table, a file here implementing
 //! [`Controller`], and one arm in [`super::build`] (docs/design.md, "Controller seam").
 
-use super::LawOutput;
+use super::{JointLaw, LawOutput};
 use crate::trajectory::Setpoint;
 
 /// One joint's input for one cycle.
@@ -42,4 +42,12 @@ pub trait Controller: Send {
     fn reset(&mut self, j: usize, q_rad: f64);
     /// The inertia estimate M̄ the law uses for joint j, kg·m² (0 for a law without one).
     fn gain_kgm2(&self, j: usize) -> f64;
+    /// Joint j's time-delay law, whose λ and gain parameters `rtmaster gains` reads and changes
+    /// between two updates; None for a controller without one.
+    fn law(&self, _j: usize) -> Option<&JointLaw> {
+        None
+    }
+    fn law_mut(&mut self, _j: usize) -> Option<&mut JointLaw> {
+        None
+    }
 }

@@ -300,12 +300,13 @@ impl ControllerBank {
         self.ctl.set_applied(j, torque_nm);
     }
 
-    /// Joint j's law, for `rtmaster gains` (read) and its runtime changes (between two steps).
-    pub fn law(&self, j: usize) -> &JointLaw {
-        &self.laws[j]
+    /// Joint j's time-delay law, for `rtmaster gains` (read) and its runtime changes (between
+    /// two steps); None for a controller without one.
+    pub fn law(&self, j: usize) -> Option<&JointLaw> {
+        self.ctl.law(j)
     }
-    pub fn law_mut(&mut self, j: usize) -> &mut JointLaw {
-        &mut self.laws[j]
+    pub fn law_mut(&mut self, j: usize) -> Option<&mut JointLaw> {
+        self.ctl.law_mut(j)
     }
 
     pub fn gain_kgm2(&self, j: usize) -> f64 {

@@ -74,4 +74,12 @@ impl Controller for TimeDelay {
             Gain::Adaptive(g) => g.gain(),
         }
     }
+
+    fn law(&self, j: usize) -> Option<&JointLaw> {
+        Some(&self.laws[j])
+    }
+
+    fn law_mut(&mut self, j: usize) -> Option<&mut JointLaw> {
+        Some(&mut self.laws[j])
+    }
 }
