@@ -78,8 +78,10 @@ fn ready_status_watchdog_while_beating_silence_during_a_stall_and_stopping() {
         rt.starts_with("policy=") && rt.contains(" warnings="),
         "{status}"
     );
+    // The run's summary wraps its rt line at 80 columns: compare with runs of spaces as one.
+    let flat_stdout = stdout.split_whitespace().collect::<Vec<_>>().join(" ");
     assert!(
-        stdout.contains(&format!("rt: {rt}")),
+        flat_stdout.contains(&format!("rt: {rt}")),
         "status reports the line the run printed: {status}\n{ctx}"
     );
     assert!(
