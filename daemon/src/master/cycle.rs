@@ -491,13 +491,16 @@ impl<'a, T: Transport> Master<'a, T> {
         let wait_until = tick.wake_ns + timeout_ns;
         loop {
             let j = &self.joints;
-            if !(0..n).any(|i| j.ever[i] && !j.tracks[i].lost) {
-                if j.newest[..n].iter().any(Option::is_some) {
-                    // The first replies are in (an in-process bus answers at once).
-                    return;
-                }
-                // Nobody to wait for (start-up, or every joint lost): pace at the real period
-                // instead of spinning.
+            let everyone_up = (0..n).all(|i| j.ever[i] || j.newest[i].is_some());
+            let nobody = !(0..n).any(|i| j.ever[i] && !j.tracks[i].lost);
+            if nobody && j.newest[..n].iter().any(Option::is_some) {
+                // The first replies are in (an in-process bus answers at once).
+                return;
+            }
+            if nobody || (self.control_start.is_none() && !everyone_up) {
+                // Nobody to wait for (every joint lost), or start-up while joints are still
+                // coming up: pace at the real period instead of racing through cycles that
+                // some joint cannot answer yet.
                 wait::sleep_until(tick.wake_ns + self.period_ns);
                 self.bus.receive(id, &mut self.joints.newest[..n]);
                 return;

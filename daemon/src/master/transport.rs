@@ -9,8 +9,11 @@
 //! does today over the mailbox service (docs/design.md, "Transport seam").
 
 use super::ports::Ports;
-use rtmaster_shared::bus::wait::{self, FdWait};
+use rtmaster_shared::bus::wait;
 use rtmaster_shared::bus::{JointReply, LegFrame};
+
+/// Lockstep only: how long the master polls for replies before it sleeps on the reply event.
+const LOCKSTEP_SPIN_NS: u64 = 300_000;
 
 /// A fieldbus as the cyclic loop sees it. Every method is called on the RT thread and must neither
 /// allocate nor block beyond the bounded wait of [`Transport::wait_for_replies`].
@@ -38,10 +41,30 @@ impl Transport for Ports {
         }
     }
 
+    /// Polls the reply subscribers for up to [`LOCKSTEP_SPIN_NS`] before it sleeps on the reply
+    /// event: a master asleep in `ppoll` turns every joint's notification into a cross-CPU wake-up,
+    /// which `perf` showed as most of lockstep's cost (docs/design.md, "Lockstep speed"). The
+    /// notifications are drained either way, so the event's socket never fills.
     fn wait_for_replies(&mut self, timeout_ns: u64) {
-        if wait::wait_readable(self.reply_fd, timeout_ns) == FdWait::Ready {
-            let _ = self.reply_listener.try_wait(|_| {});
+        let start = wait::monotonic_ns();
+        let spin_until = start + timeout_ns.min(LOCKSTEP_SPIN_NS);
+        loop {
+            if self
+                .reply_subs
+                .iter()
+                .any(|s| s.has_samples().unwrap_or(false))
+            {
+                break;
+            }
+            let now = wait::monotonic_ns();
+            if now >= spin_until {
+                let left = (start + timeout_ns).saturating_sub(now);
+                let _ = wait::wait_readable(self.reply_fd, left);
+                break;
+            }
+            std::hint::spin_loop();
         }
+        let _ = self.reply_listener.try_wait(|_| {});
     }
 
     fn send(&mut self, leg: usize, frame: &LegFrame) -> bool {
