@@ -2,6 +2,7 @@
 //! live progress on a terminal, a timing summary and the results at the end.
 
 mod children;
+mod json;
 
 use crate::master;
 use children::{Children, EmulatorProgram};
@@ -26,6 +27,9 @@ pub struct Args {
     /// `--inject-slow-reply CYCLE:COUNT:DELAY_US` (repeatable; docs/performance.md).
     #[arg(long, value_name = "JOINT_NAME:CYCLE:COUNT:DELAY_US", hide = true)]
     pub inject_slow_reply: Vec<String>,
+    /// Print the final summary as one JSON object (stable keys: docs/live.md) instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `--inject-slow-reply` of `launch`: (joint, the emulator's argument), checked against the
@@ -160,6 +164,19 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     }
     let summary = running.wait();
     children.stop_all();
+    if args.json {
+        let rt = board
+            .emulator_rt
+            .lock()
+            .map(|v| v.clone())
+            .unwrap_or_default();
+        let exit = summary.exit();
+        write_results(&format!(
+            "{}\n",
+            json::summary(&summary, &joints, &rt, &exit)
+        ))?;
+        return exit;
+    }
     // The results go out in one write: a reader that closed stdout early (`launch | head -1`)
     // ends the output quietly; the exit status still says how the run went.
     let mut out = String::new();

@@ -120,6 +120,31 @@ pub fn kind_name(kind: EventKind) -> &'static str {
     }
 }
 
+/// Every event kind, for turning a stored code back into its kind.
+const ALL_KINDS: [EventKind; 16] = [
+    EventKind::RunStarted,
+    EventKind::RunFinished,
+    EventKind::JointStateChanged,
+    EventKind::JointLost,
+    EventKind::JointRecovered,
+    EventKind::QuickStop,
+    EventKind::BusStall,
+    EventKind::DriveFault,
+    EventKind::DeadlineMissed,
+    EventKind::Suppressed,
+    EventKind::ControllerFault,
+    EventKind::Diverged,
+    EventKind::RtSettingRefused,
+    EventKind::LogWriteFailed,
+    EventKind::OperatorCommand,
+    EventKind::OperatorRefused,
+];
+
+/// The kind whose `as u16` code is `code`.
+pub fn kind_from_code(code: u16) -> Option<EventKind> {
+    ALL_KINDS.into_iter().find(|k| *k as u16 == code)
+}
+
 /// At most `limit` deadline-miss messages per window of record time; the rest are counted and
 /// reported as one `Suppressed` line (stamped at the last suppressed one) when the window closes.
 #[derive(Debug)]
@@ -231,6 +256,14 @@ mod tests {
             &names,
         );
         assert_eq!(t, "deadline missed: 2 cycle(s) skipped, woke 1.5 µs late");
+    }
+
+    #[test]
+    fn every_kind_comes_back_from_its_code() {
+        for k in ALL_KINDS {
+            assert_eq!(kind_from_code(k as u16), Some(k), "{}", kind_name(k));
+        }
+        assert_eq!(kind_from_code(0), None);
     }
 
     #[test]

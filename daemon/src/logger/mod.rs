@@ -37,7 +37,7 @@ pub mod selftest;
 mod sink;
 mod thread;
 
-pub use events::{al_state_name, render as event_text};
+pub use events::{al_state_name, kind_from_code, kind_name, render as event_text};
 pub use producer::LogProducer;
 pub use sink::write_options;
 pub use thread::controller_name;
