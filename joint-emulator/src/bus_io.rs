@@ -41,7 +41,19 @@ fn wait_for<T>(what: &str, mut open: impl FnMut() -> Result<T, String>) -> Resul
     }
 }
 
-pub fn serve(cfg: &Config, spec: &JointSpec, slow: Option<SlowReply>) -> Result<(), String> {
+/// Fault injection of this process (hidden flags of `joint-emulator`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Injections {
+    pub slow: Option<SlowReply>,
+    /// Bus cycle from which this process acts as a new one for its slot (once).
+    pub restart_at: Option<u64>,
+}
+
+pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), String> {
+    let Injections {
+        slow,
+        mut restart_at,
+    } = inject;
     let names = ServiceNames::from_config(cfg);
     let leg = &cfg.legs[spec.leg].name;
     let node = services::node(&names.joint_node(&spec.name))?;
@@ -92,7 +104,7 @@ pub fn serve(cfg: &Config, spec: &JointSpec, slow: Option<SlowReply>) -> Result<
         .server_builder()
         .create()
         .map_err(|x| e("mailbox server", &x))?;
-    let identity = Identity {
+    let mut identity = Identity {
         instance_id: spec.instance_id,
         ..Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?
     };
@@ -128,6 +140,24 @@ pub fn serve(cfg: &Config, spec: &JointSpec, slow: Option<SlowReply>) -> Result<
                 continue;
             }
             newest = Some(f);
+        }
+        if let Some(f) = newest
+            && let Some(at) = restart_at
+            && f.header.cycle >= at
+        {
+            // As a new process would be: power-on state, its own instance id.
+            restart_at = None;
+            let renewed = JointSpec {
+                instance_id: crate::new_instance_id(),
+                name: spec.name.clone(),
+                ..*spec
+            };
+            joint = Joint::new(cfg, &renewed);
+            identity.instance_id = renewed.instance_id;
+            eprintln!(
+                "joint-emulator {}: injected restart at cycle {}: instance id {:016x}",
+                spec.name, f.header.cycle, renewed.instance_id
+            );
         }
         if let Some(f) = newest {
             let arrived = wait::monotonic_ns();

@@ -41,6 +41,11 @@ pub struct Args {
     /// master sees them late (use more than one period). See docs/performance.md.
     #[arg(long, value_name = "CYCLE:COUNT:DELAY_US", hide = true, value_parser = SlowReply::parse)]
     inject_slow_reply: Option<SlowReply>,
+    /// Fault injection: at the first frame of bus cycle CYCLE or later, behave as a new process
+    /// taking over the slot would (a new instance id, drive and leg state from power-on), without
+    /// the gap a real restart leaves. See docs/reliability.md (issue 13).
+    #[arg(long, value_name = "CYCLE", hide = true)]
+    inject_restart: Option<u64>,
 }
 
 /// `--inject-slow-reply`: which frames get a late reply, and how late.
@@ -86,7 +91,7 @@ pub struct JointSpec {
 
 /// A random, non-zero id for this process start (`getrandom`; pid and clock if that fails), so a
 /// restarted or second emulator for one slot is told apart from the one that passed the check.
-fn new_instance_id() -> u64 {
+pub(crate) fn new_instance_id() -> u64 {
     let mut buf = [0u8; 8];
     // SAFETY: writes at most buf.len() bytes into buf.
     let n = unsafe { libc::getrandom(buf.as_mut_ptr().cast(), buf.len(), 0) };
@@ -170,7 +175,11 @@ fn run(args: Args) -> Result<(), String> {
     }
     // One line `launch` collects (prefix `rt: `) for its summary and `rtmaster status`.
     eprintln!("joint-emulator {}: rt: {report}", spec.name);
-    let served = bus_io::serve(&cfg, &spec, args.inject_slow_reply);
+    let inject = bus_io::Injections {
+        slow: args.inject_slow_reply,
+        restart_at: args.inject_restart,
+    };
+    let served = bus_io::serve(&cfg, &spec, inject);
     drop(claim);
     served
 }

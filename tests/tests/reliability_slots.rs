@@ -2,7 +2,7 @@
 //! naming the owner's pid, a dead owner's claim is taken over, and an emulator whose configuration
 //! would put it on another slot is refused by the master's identity check, naming the field.
 
-use rtmaster_shared::bus::Cia402State;
+use rtmaster_shared::bus::{AlState, Cia402State, JointReply};
 use rtmaster_system_tests::*;
 use std::collections::BTreeSet;
 use std::time::Duration;
@@ -167,5 +167,173 @@ fn emulator_with_another_leg_layout_is_refused_naming_the_slot() {
     });
     eprintln!("MEASURED other layout: {refusal}; the emulator said {victim_ready:?}");
     assert!(!enabled, "no joint was ever in operation enabled");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The `event: cycle=… kind=K joint=J value=… value2=…` lines `launch` prints, as (cycle, joint,
+/// value, value2).
+fn launch_events(stdout: &str, kind: &str) -> Vec<(u64, String, f64, f64)> {
+    stdout
+        .lines()
+        .filter(|l| l.contains(&format!(" kind={kind} ")))
+        .map(|l| {
+            let kv = |k: &str| {
+                l.split_whitespace()
+                    .find_map(|t| t.strip_prefix(k))
+                    .unwrap_or_else(|| panic!("{k} in {l}"))
+                    .to_string()
+            };
+            let num = |k: &str| {
+                kv(k)
+                    .parse::<f64>()
+                    .unwrap_or_else(|_| panic!("{k} in {l}"))
+            };
+            (
+                num("cycle=") as u64,
+                kv("joint="),
+                num("value="),
+                num("value2="),
+            )
+        })
+        .collect()
+}
+
+/// Issue 13.1, the master's side: another process answers for a slot in the middle of control
+/// (injected: from bus cycle C the knee's emulator answers as a new process would, with a new
+/// instance id and the drive and leg from power-on, with no gap). The master treats it as a loss
+/// (JointLost with value2 = 1, the others quick-stop), commands the slot to INIT, re-checks its
+/// identity at PRE-OP and lets it re-enter only once it is in OP and operation enabled again.
+#[test]
+fn another_instance_behind_a_slot_is_a_loss_and_rejoins_only_after_the_walk() {
+    let _serial = serial();
+    let prefix = unique_prefix("rel_instance");
+    let dir = temp_dir("rel_instance");
+    let joints = joint_names();
+    let knee = 1usize; // r_knee_pitch
+    let at: u64 = 4000; // bus cycle: well after control began (start-up takes ≈ 0.3–1.5 s here)
+    let mon = BusMonitor::start(&prefix);
+    let t0 = std::time::Instant::now();
+    let out = rtmaster()
+        .args(["launch", "--duration", "6", "--controller", "tdc"])
+        .args(["--prefix", &prefix, "--log-dir"])
+        .arg(dir.join("runs"))
+        .arg("--inject-restart")
+        .arg(format!("{}:{at}", joints[knee]))
+        .output()
+        .expect("launch");
+    let launch_s = t0.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let lost = launch_events(&stdout, "JointLost");
+    let quick = launch_events(&stdout, "QuickStop");
+    let knee_lost: Vec<_> = lost.iter().filter(|e| e.1 == knee.to_string()).collect();
+    assert!(
+        stderr.contains("injected restart at cycle"),
+        "the injection fired: {stderr}"
+    );
+    assert_eq!(
+        knee_lost.len(),
+        1,
+        "one JointLost for the knee: {lost:?}\n{stdout}\n{stderr}"
+    );
+    let (lost_at, _, _, why) = *knee_lost[0];
+    assert_eq!(why, 1.0, "value2 = 1: another instance: {stdout}");
+    assert!(
+        (at..at + 5).contains(&lost_at),
+        "noticed at the first reply of the new instance (≥ {at}): {lost_at}"
+    );
+    // A quick stop is only ordered in control: the change came while torque acted.
+    assert!(
+        quick
+            .iter()
+            .any(|q| q.0 == lost_at && q.1 == knee.to_string()),
+        "the others quick-stop at once: {quick:?}"
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(5),
+        "completed, control interrupted: {stderr}"
+    );
+    // What the bus carried for the knee after the change: INIT first (commanded), then the walk
+    // back to OP and operation enabled, all under the new instance id.
+    let (old_id, new_id, walk) = mon.with(|log| {
+        let knee_replies: Vec<&JointReply> = log
+            .replies
+            .iter()
+            .filter(|(_, j, _)| *j == knee)
+            .map(|(_, _, r)| r)
+            .collect();
+        let old = knee_replies.first().map(|r| r.instance_id).unwrap_or(0);
+        let new = knee_replies
+            .iter()
+            .find(|r| r.instance_id != old)
+            .map(|r| r.instance_id)
+            .unwrap_or(0);
+        let walk: Vec<(u64, Option<AlState>, Cia402State)> = knee_replies
+            .iter()
+            .filter(|r| r.instance_id == new)
+            .map(|r| {
+                (
+                    r.tx.cycle,
+                    AlState::from_u8(r.tx.al_state),
+                    Cia402State::from_statusword(r.tx.statusword),
+                )
+            })
+            .collect();
+        (old, new, walk)
+    });
+    assert!(
+        old_id != 0 && new_id != 0 && old_id != new_id,
+        "two instances: {old_id:x} {new_id:x}"
+    );
+    let first_op = walk
+        .iter()
+        .find(|w| w.1 == Some(AlState::Op))
+        .unwrap_or_else(|| {
+            panic!(
+                "the new instance reached OP: {:?}",
+                &walk[..walk.len().min(40)]
+            )
+        });
+    let enabled = walk
+        .iter()
+        .find(|w| w.2 == Cia402State::OperationEnabled)
+        .unwrap_or_else(|| panic!("the new instance was enabled again: {walk:?}"));
+    let preop = walk.iter().find(|w| w.1 == Some(AlState::PreOp));
+    // INIT (with the error flag: the newcomer was asked for OP, an invalid transition for it,
+    // reported as a DriveFault and acknowledged on the way).
+    assert_eq!(
+        walk[0].1,
+        Some(AlState::Init),
+        "it starts in INIT: {:?}",
+        &walk[..4]
+    );
+    assert!(
+        preop.is_some_and(|p| p.0 < first_op.0) && first_op.0 <= enabled.0,
+        "INIT → PRE-OP (identity) → OP → enabled: {:?}",
+        &walk[..walk.len().min(60)]
+    );
+    // The frames to the knee: INIT requested for the new instance until it said INIT, torque only
+    // once enabled again.
+    let torque_before_enabled = mon.with(|log| {
+        log.frames.iter().any(|(_, leg, f)| {
+            *leg == 0
+                && f.header.cycle > lost_at
+                && f.header.cycle < enabled.0
+                && f.joints[knee].target_torque_inc != 0
+        })
+    });
+    assert!(
+        !torque_before_enabled,
+        "no torque to the slot before it is operation enabled again"
+    );
+    eprintln!(
+        "MEASURED instance change (launch {launch_s:.1} s): injected at bus cycle {at}, JointLost (value2 = 1) at {lost_at}, \
+         new instance {new_id:x} (was {old_id:x}): PRE-OP at {}, OP at {}, enabled at {} (+{} cycles)",
+        preop.map_or(0, |p| p.0),
+        first_op.0,
+        enabled.0,
+        enabled.0 - lost_at
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

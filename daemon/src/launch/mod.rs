@@ -30,34 +30,67 @@ pub struct Args {
     /// Print the final summary as one JSON object (stable keys: docs/live.md) instead of text.
     #[arg(long)]
     pub json: bool,
+    /// `JOINT_NAME:CYCLE`: passed to that joint's emulator as `--inject-restart CYCLE`: from that
+    /// bus cycle on it answers as a new process for its slot would (another instance id, drive
+    /// and leg from power-on), with no gap (repeatable; docs/reliability.md).
+    #[arg(long, value_name = "JOINT_NAME:CYCLE", hide = true)]
+    pub inject_restart: Vec<String>,
 }
 
-/// `--inject-slow-reply` of `launch`: (joint, the emulator's argument), checked against the
-/// configuration so a typo fails at once rather than injecting nothing.
-fn slow_replies(
+/// A per-joint injection of `launch` (`flag` `JOINT_NAME:REST`, REST being `fields` whole numbers
+/// separated by `:`): (joint, REST as the emulator's argument), checked against the configuration
+/// so a typo fails at once rather than injecting nothing.
+fn per_joint(
+    flag: &str,
+    usage: &str,
+    fields: usize,
     given: &[String],
     joints: &[String],
 ) -> Result<std::collections::HashMap<String, String>, String> {
     let mut out = std::collections::HashMap::new();
     for g in given {
         let Some((joint, rest)) = g.split_once(':') else {
-            return Err(format!(
-                "--inject-slow-reply {g:?}: expected JOINT_NAME:CYCLE:COUNT:DELAY_US"
-            ));
+            return Err(format!("{flag} {g:?}: expected {usage}"));
         };
         if !joints.iter().any(|j| j == joint) {
             return Err(format!(
-                "--inject-slow-reply {g:?}: no joint {joint:?} (known: {})",
+                "{flag} {g:?}: no joint {joint:?} (known: {})",
                 joints.join(", ")
             ));
         }
         let parts: Vec<&str> = rest.split(':').collect();
-        if parts.len() != 3 || parts.iter().any(|p| p.parse::<u64>().is_err()) {
-            return Err(format!(
-                "--inject-slow-reply {g:?}: expected JOINT_NAME:CYCLE:COUNT:DELAY_US (whole numbers)"
-            ));
+        if parts.len() != fields || parts.iter().any(|p| p.parse::<u64>().is_err()) {
+            return Err(format!("{flag} {g:?}: expected {usage} (whole numbers)"));
         }
         out.insert(joint.to_string(), rest.to_string());
+    }
+    Ok(out)
+}
+
+/// Each joint's extra emulator arguments from `launch`'s injection flags.
+fn emulator_extras(
+    args: &Args,
+    joints: &[String],
+) -> Result<std::collections::HashMap<String, Vec<String>>, String> {
+    let slow = per_joint(
+        "--inject-slow-reply",
+        "JOINT_NAME:CYCLE:COUNT:DELAY_US",
+        3,
+        &args.inject_slow_reply,
+        joints,
+    )?;
+    let restart = per_joint(
+        "--inject-restart",
+        "JOINT_NAME:CYCLE",
+        1,
+        &args.inject_restart,
+        joints,
+    )?;
+    let mut out: std::collections::HashMap<String, Vec<String>> = Default::default();
+    for (flag, m) in [("--inject-slow-reply", slow), ("--inject-restart", restart)] {
+        for (j, v) in m {
+            out.entry(j).or_default().extend([flag.to_string(), v]);
+        }
     }
     Ok(out)
 }
@@ -97,11 +130,11 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     let (cfg, kind, clock) = args.run.configure()?;
     let cfg_for_watch = cfg.clone();
     let inject = args.run.inject.resolve(&cfg)?;
-    let emulator = emulator_program(args.emulator)?;
+    let emulator = emulator_program(args.emulator.clone())?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
     let total = cfg.cycle_count();
-    let slow = slow_replies(&args.inject_slow_reply, &joints)?;
+    let extras = emulator_extras(&args, &joints)?;
     let running = master::start(cfg, kind, clock, args.run.csv, inject)?;
     let board = running.board.clone();
     let start = Instant::now();
@@ -111,10 +144,7 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     let mut children = Children::new(board.clone());
     if !running.is_finished() {
         for (index, j) in joints.iter().enumerate() {
-            let extra = slow
-                .get(j)
-                .map(|a| vec!["--inject-slow-reply".to_string(), a.clone()])
-                .unwrap_or_default();
+            let extra = extras.get(j).cloned().unwrap_or_default();
             if let Err(e) = children.spawn(
                 &emulator,
                 j,

@@ -37,6 +37,9 @@ pub fn render(ev: &EventRecord, joint_names: &[String]) -> String {
             al_state_name(ev.value2 as u8),
             al_state_name(ev.value as u8)
         ),
+        EventKind::JointLost if ev.value2 == 1.0 => format!(
+            "{joint}: lost: another emulator instance answers for its slot; re-walked from INIT"
+        ),
         EventKind::JointLost => format!("{joint}: lost after {} ms of silence", ev.value),
         EventKind::JointRecovered => {
             format!(
@@ -241,6 +244,11 @@ mod tests {
         assert_eq!(t, "knee: AL state OP -> SAFE-OP+ERR");
         let t = render(&ev(EventKind::JointLost, 7, 50.0, 0.0), &names);
         assert_eq!(t, "joint#7: lost after 50 ms of silence");
+        let t = render(&ev(EventKind::JointLost, 1, 0.0, 1.0), &names);
+        assert_eq!(
+            t,
+            "knee: lost: another emulator instance answers for its slot; re-walked from INIT"
+        );
         let t = render(&ev(EventKind::BusStall, NO_JOINT, 4.0, 0.0), &names);
         assert_eq!(
             t,

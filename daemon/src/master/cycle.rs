@@ -560,6 +560,14 @@ impl<'a, T: Transport> Master<'a, T> {
                         );
                     }
                 }
+                // Another process answers for the slot: lost (not counted as silent), re-walked
+                // from INIT through the identity check (issue 13.1).
+                Seen::Replaced { answered } => {
+                    judged.answered += answered as u16;
+                    jb.lost_events.fetch_add(1, Relaxed);
+                    jb.identity.store(identity::UNKNOWN, Relaxed);
+                    js.becoming_lost[j] = true;
+                }
                 Seen::BecameLost if js.ever[j] => {
                     jb.lost_events.fetch_add(1, Relaxed);
                     jb.identity.store(identity::UNKNOWN, Relaxed);
@@ -625,12 +633,13 @@ impl<'a, T: Transport> Master<'a, T> {
             }
             let silence_ms =
                 self.joints.tracks[j].silence_periods(self.k) as f64 * self.period_ns as f64 * 1e-6;
+            let replaced = self.joints.tracks[j].replaced_now as u8;
             self.emit(
                 EventLevel::Error,
                 EventKind::JointLost,
                 j as u8,
                 silence_ms,
-                0.0,
+                f64::from(replaced),
             );
             self.quick_stop_others(j, 0.0);
         }

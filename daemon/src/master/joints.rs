@@ -33,6 +33,13 @@ pub enum Seen {
     BecameLost,
     /// First answer after having been lost (value: cycles lost).
     Returned(u64),
+    /// Another process answers for this slot (its reply names another `instance_id`) while the
+    /// joint was not lost: the drive the master walked to OP is gone, whatever state the
+    /// newcomer reports. The joint is treated as lost and re-walked from INIT ([`JointTrack::ready`]
+    /// is false until then). `answered`: the reply answers the previous frame (working counter).
+    Replaced {
+        answered: bool,
+    },
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -48,6 +55,13 @@ pub struct JointTrack {
     /// The oldest frame sent and not answered since the joint was last heard (None: not silent).
     silent_from: Option<u64>,
     last_cw: u16,
+    /// The process answering for this slot (`JointReply::instance_id`; 0: none heard yet).
+    pub instance_id: u64,
+    /// Another instance has answered since this joint was last walked: it is commanded to INIT
+    /// (and so through PRE-OP's identity check again) before it may count as ready.
+    rewalk: bool,
+    /// The last [`JointTrack::observe`] returned [`Seen::Replaced`] (the JointLost event says so).
+    pub replaced_now: bool,
 }
 
 impl JointTrack {
@@ -64,6 +78,36 @@ impl JointTrack {
         lost_after_periods: u64,
     ) -> Seen {
         let reply = reply.filter(|r| self.last.is_none_or(|t| r.tx.cycle >= t.cycle));
+        let mut replaced = false;
+        if let Some(r) = reply {
+            if r.instance_id != self.instance_id {
+                // The first instance heard needs no walk of its own: the session's walk is it.
+                replaced = self.instance_id != 0;
+                self.rewalk |= replaced;
+                self.instance_id = r.instance_id;
+            }
+            if self.rewalk && AlState::from_u8(r.tx.al_state) == Some(AlState::Init) {
+                self.rewalk = false;
+            }
+        }
+        let seen = self.observe_silence(reply, k, expected, lost_after_periods);
+        // A joint lost already (or becoming lost now) is a loss anyway: its return is re-walked.
+        self.replaced_now = replaced && matches!(seen, Seen::Answered | Seen::Missed);
+        if self.replaced_now {
+            return Seen::Replaced {
+                answered: seen == Seen::Answered,
+            };
+        }
+        seen
+    }
+
+    fn observe_silence(
+        &mut self,
+        reply: Option<&JointReply>,
+        k: u64,
+        expected: Option<u64>,
+        lost_after_periods: u64,
+    ) -> Seen {
         if let Some(r) = reply {
             self.last = Some(r.tx);
             self.last_reply = Some(*r);
@@ -125,6 +169,7 @@ impl JointTrack {
     /// In OP without error and "switched on" or better: can be enabled this cycle.
     pub fn ready(&self) -> bool {
         !self.lost
+            && !self.rewalk
             && self.al() == Some(AlState::Op)
             && !self.al_error()
             && matches!(
@@ -152,7 +197,7 @@ impl JointTrack {
     }
 
     fn command_inner(&self, want: Want, identity_state: u8, may_enter_op: bool) -> (u16, u8) {
-        if want == Want::Init || self.last.is_none() {
+        if want == Want::Init || self.last.is_none() || (self.rewalk && want != Want::Shutdown) {
             return (cw::DISABLE_VOLTAGE, AlState::Init as u8 | AL_ACK_FLAG);
         }
         if let Want::Hold(target) = want {
@@ -264,6 +309,60 @@ mod tests {
         run(&mut t, &mut al, &mut cia, Want::Shutdown, 27, 2);
         assert_eq!(al.state(), AlState::SafeOp);
         assert_eq!(cia.state(), Cia402State::SwitchOnDisabled);
+    }
+
+    /// A reply naming another instance id is a loss even though it answers, and whatever state
+    /// it claims (here OP, operation enabled) the joint is walked from INIT again.
+    #[test]
+    fn another_instance_is_a_loss_and_is_walked_from_init() {
+        use rtmaster_shared::bus::statusword as sw;
+        let enabled = sw::QUICK_STOP_N
+            | sw::READY_TO_SWITCH_ON
+            | sw::SWITCHED_ON
+            | sw::OPERATION_ENABLED
+            | sw::VOLTAGE_ENABLED;
+        let mut t = JointTrack::default();
+        let r = |k: u64, id: u64, al: AlState, s: u16| JointReply {
+            master_id: 1,
+            instance_id: id,
+            tx: TxPdo {
+                cycle: k,
+                statusword: s,
+                al_state: al as u8,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(
+            t.observe(Some(&r(0, 7, AlState::Op, enabled)), 1, Some(0), 3),
+            Seen::Answered,
+            "the first instance heard is the session's"
+        );
+        assert!(t.ready() && !t.replaced_now);
+        assert_eq!(
+            t.observe(Some(&r(1, 9, AlState::Op, enabled)), 2, Some(1), 3),
+            Seen::Replaced { answered: true }
+        );
+        assert!(t.replaced_now && !t.lost);
+        assert!(!t.ready(), "not the drive that was walked");
+        assert_eq!(
+            t.command(Want::Go, identity::OK, true),
+            (cw::DISABLE_VOLTAGE, AlState::Init as u8 | AL_ACK_FLAG)
+        );
+        assert_eq!(
+            t.observe(Some(&r(2, 9, AlState::Op, enabled)), 3, Some(2), 3),
+            Seen::Answered,
+            "one loss per change"
+        );
+        assert!(!t.replaced_now && !t.ready(), "still to be walked");
+        t.observe(Some(&r(3, 9, AlState::Init, 0)), 4, Some(3), 3);
+        assert_eq!(
+            t.command(Want::Go, identity::OK, true).1,
+            AlState::PreOp as u8,
+            "the walk starts over"
+        );
+        t.observe(Some(&r(4, 9, AlState::Op, enabled)), 5, Some(4), 3);
+        assert!(t.ready(), "OP again");
     }
 
     #[test]

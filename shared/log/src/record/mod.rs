@@ -171,7 +171,8 @@ pub enum EventKind {
     RunFinished = 2,
     /// A joint changed AL state (value = new state code, value2 = old).
     JointStateChanged = 10,
-    /// A joint was silent for `bus.lost_after_silence_ms` (value = silence, ms).
+    /// A joint was silent for `bus.lost_after_silence_ms` (value = silence, ms; value2 = 0), or
+    /// another process answers for its slot (value2 = 1: its replies name another instance id).
     JointLost = 11,
     /// A lost joint answered again and was brought back (value = cycles it was lost).
     JointRecovered = 12,
