@@ -118,7 +118,9 @@ fn main() -> ExitCode {
             end_quietly_on_closed_stdout();
             inspect::main(a).map_err(master::Exit::from)
         }
-        Command::Recover(a) => inspect::recover::main(a).map_err(master::Exit::from),
+        Command::Recover(a) => {
+            inspect::recover::main(a).map_err(|(code, reason)| master::Exit { code, reason })
+        }
         Command::Salvage(a) => logger::salvage::main(a).map_err(master::Exit::from),
         Command::LogSelftest(a) => logger::selftest::main(a).map_err(master::Exit::from),
         Command::Config(a) => config_main(a).map_err(master::Exit::from),

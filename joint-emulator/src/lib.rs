@@ -143,8 +143,9 @@ fn stop_with_launch() -> Result<(), String> {
 fn run(args: Args) -> Result<(), String> {
     stop_with_launch()?;
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
-    if let Some(p) = args.prefix {
-        cfg.bus.service_prefix = p;
+    if let Some(p) = &args.prefix {
+        // The rule of `bus.service_prefix`, naming `--prefix` and the value.
+        cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
     }
     let (leg, in_leg) = cfg.find_joint(&args.joint).ok_or_else(|| {
         let known: Vec<&str> = cfg.joint_names().collect();

@@ -109,3 +109,31 @@ fn run_and_launch_refuse_a_missing_config_file() {
         assert!(err.contains("/nonexistent/rtmaster.toml"), "{sub}: {err}");
     }
 }
+
+/// Issue 13.4: `joint-emulator --prefix` obeys the rule of `bus.service_prefix`, as `run`'s and
+/// `launch`'s `--prefix` do: refused before it claims a slot or opens a port, naming the flag and
+/// the value (both the standalone binary and `rtmaster joint-emulator`).
+#[test]
+fn the_emulators_prefix_option_is_checked_like_the_config_key() {
+    for bad in ["../escape", "a/b", "with space", ""] {
+        for mut cmd in [Command::new(emulator_bin()), {
+            let mut c = Command::new(rtmaster_bin());
+            c.arg("joint-emulator");
+            c
+        }] {
+            let out = cmd
+                .args(["--joint", "r_hip_pitch", "--prefix", bad])
+                .output()
+                .expect("joint-emulator");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(1), "{bad:?}: {err}");
+            assert!(
+                err.contains("`--prefix`")
+                    && err.contains(&format!("{bad:?}"))
+                    && err.contains("[A-Za-z0-9_-]"),
+                "{bad:?}: names the flag, the value and the rule: {err}"
+            );
+            assert!(!err.contains(": ready"), "{err}");
+        }
+    }
+}

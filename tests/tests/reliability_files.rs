@@ -166,10 +166,95 @@ fn recover_writes_a_private_file_through_a_temporary_and_reports_losses() {
     let torn = dir.join("torn.mcap");
     std::fs::write(&torn, &bytes).unwrap();
     let o = run(&[os("recover"), torn.as_os_str(), out.as_os_str()], 0o022);
-    assert_eq!(o.code, Some(0), "{}", o.stderr);
+    // Data was lost: not 0. The copy is finished all the same (5: done, but not all of it).
+    assert_eq!(o.code, Some(5), "{}", o.stderr);
+    assert!(o.stderr.contains("the input was damaged"), "{}", o.stderr);
     assert!(o.stdout.contains("skipped"), "{}", o.stdout);
     assert!(o.stdout.contains("cycles "), "{}", o.stdout);
     assert!(!o.stdout.contains("every message"), "{}", o.stdout);
+    assert!(inspect_json(&out).is_ok_and(|j| j["complete"] == true));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Messages per topic of a log, from `inspect --json`.
+fn per_topic(path: &Path) -> serde_json::Map<String, serde_json::Value> {
+    let j = inspect_json(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    j["messages_per_topic"]
+        .as_object()
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// The first page holds the header, every schema and channel definition and the metadata: zeroed
+/// (a torn write), the messages after it lost their topics. Now a finished file's definitions
+/// come from its summary, and a crashed file's from rtmaster's own channel table, each accepted
+/// only if the channel's messages decode as that type; only what the page itself held is lost.
+#[test]
+fn a_zeroed_first_page_costs_no_channel() {
+    let dir = temp_dir("files_first_page");
+    let log = finished_log(&dir);
+    let whole = per_topic(&log);
+    let len = std::fs::metadata(&log).unwrap().len() as usize;
+    let crashed = crashed_copy(&log, &dir, "c", len * 2 / 3);
+    for (name, src) in [("finished", &log), ("crashed", &crashed)] {
+        let mut bytes = std::fs::read(src).unwrap();
+        bytes[..4096].fill(0);
+        let torn = dir.join(format!("{name}_torn.mcap"));
+        std::fs::write(&torn, &bytes).unwrap();
+        let out = dir.join(format!("{name}_out.mcap"));
+        let o = run(&[os("recover"), torn.as_os_str(), out.as_os_str()], 0o022);
+        assert_eq!(
+            o.code,
+            Some(5),
+            "{name}: the page is lost: {}{}",
+            o.stdout,
+            o.stderr
+        );
+        assert!(
+            !o.stdout.contains("not copied"),
+            "{name}: every message read was copied: {}",
+            o.stdout
+        );
+        let how = if name == "finished" {
+            "from its copy in the file's summary"
+        } else {
+            "from rtmaster's own channel table"
+        };
+        assert!(
+            o.stdout
+                .contains("/joint_states): its definition was lost; rebuilt")
+                && o.stdout.contains(how),
+            "{name}: {}",
+            o.stdout
+        );
+        let got = per_topic(&out);
+        let reference = if name == "finished" {
+            whole.clone()
+        } else {
+            let plain = dir.join("crashed_plain.mcap");
+            let o = run(
+                &[os("recover"), crashed.as_os_str(), plain.as_os_str()],
+                0o022,
+            );
+            assert!(o.code == Some(0) || o.code == Some(5), "{}", o.stderr);
+            per_topic(&plain)
+        };
+        for topic in [
+            "/joint_states",
+            "/rtmaster/controller_state",
+            "/rtmaster/cycle_timing",
+        ] {
+            let n = got.get(topic).and_then(|v| v.as_u64()).unwrap_or(0);
+            let want = reference[topic].as_u64().unwrap();
+            eprintln!("MEASURED first page zeroed ({name}): {topic} {n} of {want} messages");
+            // The page held the definitions and the metadata, at most a few messages.
+            assert!(
+                n > 0 && n + 50 >= want && n <= want,
+                "{name}: {topic}: {n} of {want} messages copied: {}",
+                o.stdout
+            );
+        }
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -81,7 +81,7 @@ pub enum Msg {
     Diagnostics(DiagnosticArrayMsg),
 }
 
-fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
+pub(super) fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
     let e = |e: rtmaster_shared::cdr::CdrError| format!("{t}: {e}");
     Ok(Some(match t {
         topic::JOINT_STATES => Msg::JointState(decode::joint_state(data).map_err(e)?),

@@ -29,8 +29,34 @@ pub struct Recovered {
     pub incomplete_inputs: Vec<PathBuf>,
     /// What the readers skipped, per input file.
     pub lost: Vec<(PathBuf, Loss)>,
-    /// Messages read but not copied: their channel's definition was in a lost stretch.
+    /// Messages read but not copied: their channel's definition was in a lost stretch and could
+    /// not be rebuilt.
     pub orphaned_messages: u64,
+    /// Channels whose definition was lost where the writer put it (the first chunk) but found
+    /// elsewhere: (input, channel id, topic, where from).
+    pub rebuilt_channels: Vec<(PathBuf, u16, String, Rebuilt)>,
+}
+
+/// Where a lost channel definition came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rebuilt {
+    /// A copy of the definition further on in the file (a finished file's summary section).
+    LaterRecord,
+    /// The channels every rtmaster log defines, in the logger's order
+    /// (`rtmaster_shared::cdr::schema::LOGGED`), accepted only when the channel's messages decode
+    /// as that type.
+    LoggerTable,
+}
+
+impl Rebuilt {
+    fn describe(self) -> &'static str {
+        match self {
+            Rebuilt::LaterRecord => "from its copy in the file's summary",
+            Rebuilt::LoggerTable => {
+                "from rtmaster's own channel table (its messages decode as that type)"
+            }
+        }
+    }
 }
 
 impl Recovered {
@@ -38,6 +64,53 @@ impl Recovered {
     pub fn lossless(&self) -> bool {
         self.lost.is_empty() && self.orphaned_messages == 0
     }
+}
+
+/// Schema and channel definitions of one file, wherever they are (the first chunk, or the summary
+/// section of a finished file), keyed by the file's ids.
+#[derive(Default)]
+struct Definitions {
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    channels: HashMap<u16, (u16, String, String, BTreeMap<String, String>)>,
+}
+
+/// A first pass over `source` that keeps only its definitions: a message whose channel was
+/// defined in a damaged stretch is then still copied if the definition is repeated further on.
+fn definitions(source: &File, path: &Path, limits: Limits) -> Result<Definitions, String> {
+    let mut d = Definitions::default();
+    read::read_open(source, path, limits, |item| match item {
+        Item::Schema {
+            id,
+            name,
+            encoding,
+            data,
+        } => {
+            d.schemas.entry(id).or_insert((name, encoding, data));
+        }
+        Item::Channel {
+            id,
+            schema_id,
+            topic,
+            message_encoding,
+            metadata,
+        } => {
+            d.channels
+                .entry(id)
+                .or_insert((schema_id, topic, message_encoding, metadata));
+        }
+        _ => {}
+    })?;
+    Ok(d)
+}
+
+/// The definition rtmaster's logger gives channel `id`, if `data` (one of its messages) decodes
+/// as that channel's type: (schema name, schema text, topic).
+fn logger_channel(id: u16, data: &[u8]) -> Option<(&'static str, String, &'static str)> {
+    use rtmaster_shared::cdr::schema::LOGGED;
+    // The logger adds them in this order, and the MCAP writer numbers channels from 1.
+    let (topic, ty) = LOGGED.get(usize::from(id).checked_sub(1)?)?;
+    matches!(super::load::decode_msg(topic, data), Ok(Some(_)))
+        .then(|| (ty.name, ty.schema_text(), *topic))
 }
 
 /// `<output>.recovering`: the copy is written there and renamed over `output` at the end, so an
@@ -144,8 +217,12 @@ pub fn recover_into(
     let mut out = Recovered::default();
     let mut first_error: Option<String> = None;
     for (path, source) in sources {
+        let defs = definitions(source, path, limits)?;
         let mut schemas: HashMap<u16, u16> = HashMap::new();
         let mut channels: HashMap<u16, u16> = HashMap::new();
+        // Channels not defined where the reader met their messages: rebuilt once (Some), or
+        // known to be beyond repair (None).
+        let mut rebuilt: HashMap<u16, Option<u16>> = HashMap::new();
         let report = read::read_open(source, path, limits, |item| {
             if first_error.is_some() {
                 return;
@@ -181,7 +258,20 @@ pub fn recover_into(
                         channels.insert(id, new);
                     }
                     Item::Message { header, data } => {
-                        let Some(&ch) = channels.get(&header.channel_id) else {
+                        let id = header.channel_id;
+                        let known = channels.get(&id).copied();
+                        let ch = match known {
+                            Some(ch) => Some(ch),
+                            None => *rebuilt.entry(id).or_insert_with(|| {
+                                rebuild_channel(&mut writer, &defs, id, &data).map(
+                                    |(ch, how, topic)| {
+                                        out.rebuilt_channels.push((path.clone(), id, topic, how));
+                                        ch
+                                    },
+                                )
+                            }),
+                        };
+                        let Some(ch) = ch else {
                             out.orphaned_messages += 1;
                             return Ok(());
                         };
@@ -277,13 +367,63 @@ pub fn recover_into(
     Ok(out)
 }
 
-pub fn main(args: RecoverArgs) -> Result<(), String> {
-    let r = recover(&args.input, &args.output)?;
+/// Channel `id` of the input, met on a message before (or without) its definition: defined in the
+/// output from the file's own definition found further on, else from rtmaster's logger table if
+/// `data` decodes as that channel's type. (output channel, how, topic); `None`: it stays orphaned.
+fn rebuild_channel(
+    writer: &mut Writer<BufWriter<File>>,
+    defs: &Definitions,
+    id: u16,
+    data: &[u8],
+) -> Option<(u16, Rebuilt, String)> {
+    if let Some((schema_id, topic, encoding, metadata)) = defs.channels.get(&id) {
+        let sid = match *schema_id {
+            0 => 0,
+            s => {
+                let (name, enc, text) = defs.schemas.get(&s)?;
+                writer.add_schema(name, enc, text).ok()?
+            }
+        };
+        let ch = writer.add_channel(sid, topic, encoding, metadata).ok()?;
+        return Some((ch, Rebuilt::LaterRecord, topic.clone()));
+    }
+    let (name, text, topic) = logger_channel(id, data)?;
+    let sid = writer
+        .add_schema(
+            name,
+            rtmaster_shared::cdr::schema::ENCODING,
+            text.as_bytes(),
+        )
+        .ok()?;
+    let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
+    let ch = writer
+        .add_channel(
+            sid,
+            topic,
+            rtmaster_shared::cdr::schema::MESSAGE_ENCODING,
+            &meta,
+        )
+        .ok()?;
+    Some((ch, Rebuilt::LoggerTable, topic.to_string()))
+}
+
+/// `rtmaster recover`. Exit 0 only if every message of the input was copied and nothing was
+/// skipped; a finished copy of a damaged input exits [`EXIT_DATA_LOST`] (the lines before say
+/// what is missing), a failure 1. Err: (exit status, reason).
+pub fn main(args: RecoverArgs) -> Result<(), (u8, String)> {
+    let r = recover(&args.input, &args.output).map_err(|e| (1, e))?;
     for p in &r.incomplete_inputs {
         println!("{}: incomplete (no footer)", p.display());
     }
     for (p, l) in &r.lost {
         println!("{}: {}", p.display(), l.describe());
+    }
+    for (p, id, topic, how) in &r.rebuilt_channels {
+        println!(
+            "{}: channel {id} ({topic}): its definition was lost; rebuilt {}",
+            p.display(),
+            how.describe()
+        );
     }
     if r.orphaned_messages > 0 {
         println!(
@@ -303,5 +443,22 @@ pub fn main(args: RecoverArgs) -> Result<(), String> {
             "; the input was damaged: see the lines above for what is missing"
         }
     );
-    Ok(())
+    if r.lossless() {
+        return Ok(());
+    }
+    let bytes: u64 = r.lost.iter().map(|(_, l)| l.bytes.1 - l.bytes.0).sum();
+    Err((
+        EXIT_DATA_LOST,
+        format!(
+            "{}: the copy is finished, but the input was damaged: {bytes} bytes in {} stretch(es) \
+             skipped, {} messages not copied",
+            args.output.display(),
+            r.lost.len(),
+            r.orphaned_messages
+        ),
+    ))
 }
+
+/// `recover`'s exit status when the copy is finished but lacks part of the input (README, "Exit
+/// status"): 5, as a run's "completed, but control was interrupted" (`daemon/src/master/mod.rs`).
+pub const EXIT_DATA_LOST: u8 = 5;
