@@ -27,8 +27,13 @@ pub struct Recovered {
     pub metadata: u64,
     pub attachments: u64,
     pub incomplete_inputs: Vec<PathBuf>,
-    /// What the readers skipped, per input file.
+    /// What the readers skipped, per input file: damage (a stretch with readable data after it,
+    /// or in a finished file).
     pub lost: Vec<(PathBuf, Loss)>,
+    /// The end of a crashed (footer-less) input that ends inside a record: the write the crash
+    /// interrupted. Lost by the crash, not by damage to what was written: reported, but no cause
+    /// for `recover`'s exit status, since every crashed log may end so.
+    pub torn_ends: Vec<(PathBuf, Loss)>,
     /// Messages read but not copied: their channel's definition was in a lost stretch and could
     /// not be rebuilt.
     pub orphaned_messages: u64,
@@ -320,11 +325,16 @@ pub fn recover_into(
         if let Some(msg) = first_error.take() {
             return Err(msg);
         }
+        let mut lost = report.lost;
         if !report.complete {
             out.incomplete_inputs.push(path.clone());
+            let len = source.metadata().map_or(u64::MAX, |m| m.len());
+            if lost.last().is_some_and(|l| l.bytes.1 == len) {
+                let tail = lost.pop().expect("checked");
+                out.torn_ends.push((path.clone(), tail));
+            }
         }
-        out.lost
-            .extend(report.lost.into_iter().map(|l| (path.clone(), l)));
+        out.lost.extend(lost.into_iter().map(|l| (path.clone(), l)));
     }
     writer
         .write_metadata(&Metadata {
@@ -354,6 +364,14 @@ pub fn recover_into(
                 (
                     "orphaned_messages".to_string(),
                     out.orphaned_messages.to_string(),
+                ),
+                (
+                    "torn_ends".to_string(),
+                    out.torn_ends
+                        .iter()
+                        .map(|(p, l)| format!("{}: {}", p.display(), l.describe()))
+                        .collect::<Vec<_>>()
+                        .join("; "),
                 ),
             ]),
         })
@@ -408,8 +426,9 @@ fn rebuild_channel(
 }
 
 /// `rtmaster recover`. Exit 0 only if every message of the input was copied and nothing was
-/// skipped; a finished copy of a damaged input exits [`EXIT_DATA_LOST`] (the lines before say
-/// what is missing), a failure 1. Err: (exit status, reason).
+/// skipped but a crashed file's torn end; a finished copy of a damaged input exits
+/// [`EXIT_DATA_LOST`] (the lines before say what is missing), a failure 1. Err: (exit status,
+/// reason).
 pub fn main(args: RecoverArgs) -> Result<(), (u8, String)> {
     let r = recover(&args.input, &args.output).map_err(|e| (1, e))?;
     for p in &r.incomplete_inputs {
@@ -417,6 +436,13 @@ pub fn main(args: RecoverArgs) -> Result<(), (u8, String)> {
     }
     for (p, l) in &r.lost {
         println!("{}: {}", p.display(), l.describe());
+    }
+    for (p, l) in &r.torn_ends {
+        println!(
+            "{}: the write the crash interrupted: {}",
+            p.display(),
+            l.describe()
+        );
     }
     for (p, id, topic, how) in &r.rebuilt_channels {
         println!(
@@ -437,8 +463,10 @@ pub fn main(args: RecoverArgs) -> Result<(), (u8, String)> {
         r.messages,
         r.metadata,
         r.attachments,
-        if r.lossless() {
+        if r.lossless() && r.torn_ends.is_empty() {
             "; every message of the input was copied"
+        } else if r.lossless() {
+            "; everything the crash left readable was copied"
         } else {
             "; the input was damaged: see the lines above for what is missing"
         }
