@@ -5,3 +5,4 @@ pub mod inspect;
 pub mod live;
 pub mod logger;
 pub mod plot;
+pub mod width;

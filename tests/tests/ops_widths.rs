@@ -1,6 +1,6 @@
-//! Issue 16 part 1: at 80 columns every line of every `--help` and of `launch`'s output fits
-//! (`status`, `slaves`, `pdo` and `gains` are checked against a running daemon in
-//! ops_inspect_bus.rs).
+//! Issue 16 part 1: at 80 columns every line of every `--help`, of `launch`'s and `sim`'s output
+//! and of `inspect`'s summary fits, paths aside (`status`, `slaves`, `pdo` and `gains` are checked
+//! against a running daemon in ops_inspect_bus.rs).
 
 use rtmaster_system_tests::*;
 use std::process::Command;
@@ -78,5 +78,51 @@ fn launch_fits_80_columns() {
     let mut wide = too_wide(&launch);
     // The log path is the one thing that may not fit: it is as long as the folder it names.
     wide.retain(|w| !w.contains(logs.to_str().unwrap()));
+    assert!(wide.is_empty(), "{}", wide.join("\n"));
+}
+
+#[test]
+fn sim_and_inspect_fit_80_columns() {
+    let dir = temp_dir("ops_widths_sim");
+    let out = Command::new(rtmaster_bin())
+        .args([
+            "sim",
+            "--duration",
+            "1",
+            "--controller",
+            "st-tdc",
+            "--log-dir",
+        ])
+        .arg(&dir)
+        .env("COLUMNS", "80")
+        .output()
+        .expect("sim");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sim = String::from_utf8_lossy(&out.stdout).into_owned();
+    let session = mcap_files(&dir)
+        .first()
+        .and_then(|f| f.parent().map(|p| p.to_path_buf()))
+        .expect("a session");
+    let out = output(&["inspect", session.to_str().unwrap()]);
+    assert!(out.status.success());
+    let inspect = String::from_utf8_lossy(&out.stdout).into_owned();
+    let out = output(&["inspect", dir.to_str().unwrap()]);
+    assert!(out.status.success());
+    let sessions = String::from_utf8_lossy(&out.stdout).into_owned();
+    let mut wide = Vec::new();
+    for (what, text) in [
+        ("sim", &sim),
+        ("inspect", &inspect),
+        ("inspect root", &sessions),
+    ] {
+        wide.extend(too_wide(text).into_iter().map(|w| format!("{what}: {w}")));
+    }
+    // Paths are the one thing that may not fit: as long as the folder they name.
+    wide.retain(|w| !w.contains(dir.to_str().unwrap()));
+    let _ = std::fs::remove_dir_all(&dir);
     assert!(wide.is_empty(), "{}", wide.join("\n"));
 }

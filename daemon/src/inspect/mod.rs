@@ -131,7 +131,10 @@ pub fn main(args: Args) -> Result<(), String> {
             let text = serde_json::to_string_pretty(&list).map_err(|e| e.to_string())?;
             println!("{text}");
         } else {
-            print!("{}", sessions::render(&args.path, &list));
+            print!(
+                "{}",
+                crate::width::fit_to_terminal(&sessions::render(&args.path, &list))
+            );
         }
         return Ok(());
     }
@@ -162,7 +165,10 @@ pub fn main(args: Args) -> Result<(), String> {
             let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
             println!("{text}");
         } else {
-            print!("{}", summary::render(&summary));
+            print!(
+                "{}",
+                crate::width::fit_to_terminal(&summary::render(&summary))
+            );
         }
     }
     Ok(())

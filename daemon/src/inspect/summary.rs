@@ -366,7 +366,7 @@ pub fn render(s: &Summary) -> String {
         m("rate_hz"),
         m("version")
     ));
-    line(format!("joints    {}", m("joints")));
+    line(format!("joints    {}", m("joints").replace(',', ", ")));
     line(format!("rt        {}", m("rt_settings")));
     for (joint, rt) in &s.emulator_rt {
         line(format!("rt joint  {joint}: {rt}"));

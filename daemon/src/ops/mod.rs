@@ -8,7 +8,8 @@ mod command;
 mod pdo;
 mod slaves;
 mod status;
-pub mod width;
+
+pub use rtmaster::width;
 
 pub use command::{GainsArgs, ResetArgs, StateArgs, gains_main, reset_main, state_main};
 pub use pdo::{PdoArgs, pdo_main};

@@ -330,7 +330,8 @@ pub fn main(args: Args) -> Result<(), String> {
             serde_json::to_string_pretty(&report::json(&cfg, &outcomes, wall_s)).expect("json")
         );
     } else {
-        print!("{}", report::text(&cfg, &outcomes, wall_s));
+        let text = report::text(&cfg, &outcomes, wall_s);
+        print!("{}", rtmaster::width::fit_to_terminal(&text));
         for s in &sessions {
             println!("log: {}", s.display());
         }

@@ -4,6 +4,25 @@
 
 use std::io::IsTerminal;
 
+/// The width to fit free-form output (`inspect`, `sim`) to: `COLUMNS`, or the terminal's when
+/// stdout is one; None when piped without `COLUMNS` (a script reads whole lines).
+pub fn terminal_columns() -> Option<usize> {
+    let env_set = std::env::var("COLUMNS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .is_some_and(|c| c >= 20);
+    (env_set || std::io::stdout().is_terminal()).then(columns)
+}
+
+/// `text` with each line longer than the terminal continued under its indent or its value
+/// column (as [`wrap_help`]); unchanged when piped without `COLUMNS`.
+pub fn fit_to_terminal(text: &str) -> String {
+    match terminal_columns() {
+        Some(w) => wrap_help(text, w),
+        None => text.to_string(),
+    }
+}
+
 /// Width for output to stdout.
 pub fn columns() -> usize {
     columns_of(libc::STDOUT_FILENO)
