@@ -1,0 +1,173 @@
+//! ethercrab 0.7's real start-up and cyclic exchange against software ESCs, in process: no
+//! network, no privileges. The SII identity, PRE-OP -> SAFE-OP -> OP, PDI sizing from the SII
+//! TxPDO/RxPDO categories and the LRW working counter are ethercrab's own code paths.
+
+use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
+use rtmaster_config::Config;
+use rtmaster_ethercat::clock::monotonic_ns;
+use rtmaster_ethercat::device;
+use rtmaster_ethercat::esc::{AlOwner, Esc, LinePosition};
+use rtmaster_ethercat::line::Line;
+use rtmaster_ethercat::loopback::Loopback;
+use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
+use rtmaster_ethercat::pdu::{Pump, run_until};
+use std::time::Duration;
+
+const MAX_SUBDEVICES: usize = 8;
+const MAX_PDI: usize = 256;
+
+fn line(cfg: &Config) -> Line {
+    let n = cfg.joint_count();
+    Line::new(
+        (0..n)
+            .map(|i| {
+                Esc::new(
+                    device::joint_sii(cfg, i).unwrap().image(),
+                    LinePosition {
+                        index: i as u16,
+                        last: i + 1 == n,
+                    },
+                    AlOwner::Emulated,
+                )
+            })
+            .collect(),
+    )
+}
+
+fn timeouts() -> Timeouts {
+    Timeouts {
+        pdu: Duration::from_millis(50),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
+    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
+    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
+    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
+    let deadline = monotonic_ns() + 20_000_000_000;
+
+    let group = run_until(
+        &mut pump,
+        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
+        deadline,
+    )
+    .expect("init within the deadline")
+    .expect("init");
+    assert_eq!(group.len(), n);
+    for (i, sd) in group.iter(&md).enumerate() {
+        let id = sd.identity();
+        let want = device::expected_identity(&cfg, i).unwrap();
+        assert_eq!(
+            (id.vendor_id, id.product_id, id.revision, id.serial),
+            (
+                want.vendor_id,
+                want.product_code,
+                want.revision,
+                want.serial
+            ),
+            "SII identity of SubDevice {i}"
+        );
+        assert_eq!(sd.name(), cfg.joint_names().nth(i).unwrap());
+        assert_eq!(sd.configured_address(), 0x1000 + i as u16);
+    }
+    for e in &pump.wire.line.escs {
+        assert_eq!(e.al_status(), (2, 0), "PRE-OP after init");
+    }
+
+    let group = run_until(&mut pump, group.into_op(&md), deadline)
+        .expect("OP within the deadline")
+        .expect("into_op");
+    for e in &pump.wire.line.escs {
+        assert_eq!(e.al_status(), (8, 0), "OP");
+    }
+    for sd in group.iter(&md) {
+        assert_eq!(
+            sd.inputs_raw().len(),
+            INPUT_LEN,
+            "input size from the SII TxPDO"
+        );
+        assert_eq!(
+            sd.outputs_raw().len(),
+            OUTPUT_LEN,
+            "output size from the SII RxPDO"
+        );
+    }
+
+    for cycle in 0..3i32 {
+        for (i, e) in pump.wire.line.escs.iter_mut().enumerate() {
+            let mut b = [0u8; INPUT_LEN];
+            CstInputs {
+                statusword: 0x0237,
+                mode_display: 10,
+                position_actual_inc: 1000 * i as i32 + cycle,
+                velocity_actual_inc_s: -(i as i32),
+                torque_actual_inc: 7,
+                error_code: 0,
+            }
+            .write(&mut b);
+            e.set_inputs(&b);
+        }
+        for (i, sd) in group.iter(&md).enumerate() {
+            CstOutputs {
+                controlword: 0x000F,
+                modes_of_operation: 10,
+                target_torque_inc: 100 * i as i32 - cycle,
+            }
+            .write(&mut sd.outputs_raw_mut());
+        }
+        let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 1_000_000_000)
+            .expect("in time")
+            .expect("tx_rx");
+        assert_eq!(r.working_counter, 3 * n as u16, "LRW: 3 per SubDevice");
+        for (i, sd) in group.iter(&md).enumerate() {
+            let got = CstInputs::read(&sd.inputs_raw());
+            assert_eq!(got.position_actual_inc, 1000 * i as i32 + cycle);
+            assert_eq!(got.velocity_actual_inc_s, -(i as i32));
+        }
+        for (i, e) in pump.wire.line.escs.iter().enumerate() {
+            let o = CstOutputs::read(e.outputs().unwrap());
+            assert_eq!(o.target_torque_inc, 100 * i as i32 - cycle);
+            assert_eq!((o.controlword, o.modes_of_operation), (0x000F, 10));
+        }
+    }
+    assert_eq!(pump.counters.late_or_unknown, 0);
+}
+
+#[test]
+fn a_late_reply_is_counted_and_the_exchange_goes_on() {
+    let cfg = Config::default_config();
+    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
+    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
+    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
+    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
+    let deadline = monotonic_ns() + 20_000_000_000;
+    let group = run_until(
+        &mut pump,
+        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
+        deadline,
+    )
+    .unwrap()
+    .unwrap();
+    let group = run_until(&mut pump, group.into_op(&md), deadline)
+        .unwrap()
+        .unwrap();
+    // The reply is held back past our deadline: the exchange gives up (None), its slot is freed.
+    pump.wire.hold = true;
+    let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 2_000_000);
+    assert!(r.is_none(), "no reply within 2 ms");
+    // It arrives now, late: counted, and the next exchange works (ethercrab's stock loop would
+    // have ended here for good, issue #293).
+    pump.wire.release();
+    for _ in 0..3 {
+        let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 1_000_000_000)
+            .expect("in time")
+            .expect("tx_rx");
+        assert_eq!(r.working_counter, 3 * cfg.joint_count() as u16);
+    }
+    assert_eq!(pump.counters.late_or_unknown, 1);
+}
