@@ -62,6 +62,9 @@ enum Command {
     /// One joint's emulator, as the `joint-emulator` binary: what `launch` starts per joint.
     #[command(hide = true)]
     JointEmulator(joint_emulator::Args),
+    /// A software EtherCAT segment on a network interface, one ESC per joint (docs/ethercat.md).
+    #[command(hide = true)]
+    EscSegment(master::ethercat_segment::SegmentArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -111,6 +114,7 @@ fn main() -> ExitCode {
         // Prints and exits as the standalone binary does (its own error prefix).
         Command::JointEmulator(a) => return joint_emulator::main(a),
         Command::Run(a) => master::main(a),
+        Command::EscSegment(a) => master::ethercat_segment::main(a).map_err(master::Exit::from),
         Command::Launch(a) => launch::main(a),
         Command::Sim(a) => sim::main(a).map_err(master::Exit::from),
         Command::Sweep(a) => sweep::main(a).map_err(master::Exit::from),

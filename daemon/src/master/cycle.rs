@@ -263,7 +263,17 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
         }
     };
     board.bus_ready.store(true, Relaxed);
-    let mut m = Master::new(p, board, sink, ports);
+    run_on(p, board, sink, ports)
+}
+
+/// The loop on any transport (the EtherCAT one calls this with its bus, `ethercat.rs`).
+pub fn run_on<T: Transport>(
+    p: &RunParams,
+    board: &Board,
+    sink: &mut dyn LogSink,
+    bus: T,
+) -> RtOutcome {
+    let mut m = Master::new(p, board, sink, bus);
     while m.cycle() {}
     m.finish()
 }

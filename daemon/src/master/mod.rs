@@ -7,6 +7,8 @@ mod alloc_probe;
 pub mod board;
 pub mod client;
 mod cycle;
+mod ethercat;
+pub mod ethercat_segment;
 mod joints;
 mod ports;
 mod transport;
@@ -88,8 +90,20 @@ pub struct Args {
     /// `live.listen`, 127.0.0.1:8765); docs/live.md.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
     pub live: Option<String>,
+    /// `iceoryx2` or `ethercat` (overrides `bus.transport`; docs/ethercat.md).
+    #[arg(long, value_enum)]
+    pub transport: Option<TransportArg>,
+    /// Network interface of the EtherCAT segment (overrides `bus.interface`).
+    #[arg(long, value_name = "IFACE")]
+    pub interface: Option<String>,
     #[command(flatten)]
     pub inject: InjectArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportArg {
+    Iceoryx2,
+    Ethercat,
 }
 
 /// Fault injection for tests and demonstrations (hidden from `--help`; docs/performance.md).
@@ -196,6 +210,20 @@ impl Args {
         }
         if let Some(addr) = &self.live {
             cfg.enable_live(addr).map_err(|e| e.to_string())?;
+        }
+        if let Some(t) = self.transport {
+            cfg.bus.transport = match t {
+                TransportArg::Iceoryx2 => rtmaster_shared::config::BusTransport::Iceoryx2,
+                TransportArg::Ethercat => rtmaster_shared::config::BusTransport::Ethercat,
+            };
+        }
+        if let Some(i) = &self.interface {
+            cfg.bus.interface = i.clone();
+        }
+        if cfg.bus.transport == rtmaster_shared::config::BusTransport::Ethercat
+            && cfg.bus.interface.is_empty()
+        {
+            return Err("--transport ethercat needs --interface IFACE (or bus.interface)".into());
         }
         let kind = self.controller.unwrap_or(cfg.controller.kind);
         let clock = match self.clock {
@@ -679,7 +707,14 @@ pub fn start(
                 inject,
                 probes: true,
             };
-            let mut out = cycle::run(&params, &b, &mut sink);
+            let mut out = match cfg.bus.transport {
+                rtmaster_shared::config::BusTransport::Iceoryx2 => {
+                    cycle::run(&params, &b, &mut sink)
+                }
+                rtmaster_shared::config::BusTransport::Ethercat => {
+                    ethercat::run(&params, &b, &mut sink)
+                }
+            };
             drop(sink);
             b.phase.store(board::phase::FINISHED, Relaxed);
             let drained = drain.finish();

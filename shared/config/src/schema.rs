@@ -303,6 +303,21 @@ pub struct BusConfig {
     #[serde(default)]
     pub on_drive_fault: DriveFaultReaction,
     pub lockstep_reply_timeout_ms: u32,
+    /// `iceoryx2` (shared memory to the joint emulators) or `ethercat` (frames on `interface`,
+    /// docs/ethercat.md).
+    #[serde(default)]
+    pub transport: BusTransport,
+    /// Network interface of the EtherCAT segment (`bus.transport = "ethercat"`).
+    #[serde(default)]
+    pub interface: String,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BusTransport {
+    #[default]
+    Iceoryx2,
+    Ethercat,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,6 +1,6 @@
 //! Range and consistency checks. Each check names the dotted key path as it appears in the file.
 
-use super::{Config, ConfigError, JOINTS_PER_LEG, MAX_LEGS};
+use super::{BusTransport, Config, ConfigError, JOINTS_PER_LEG, MAX_LEGS};
 
 type Check = Result<(), ConfigError>;
 
@@ -460,6 +460,14 @@ impl Config {
                 "bus.lockstep_reply_timeout_ms",
                 0,
                 "must be > 0",
+            ));
+        }
+        if self.bus.transport == BusTransport::Ethercat && self.bus.interface.is_empty() {
+            return Err(ConfigError::invalid(
+                f,
+                "bus.interface",
+                "\"\"",
+                "bus.transport = \"ethercat\" needs the network interface of the segment",
             ));
         }
         // [realtime]

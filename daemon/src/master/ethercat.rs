@@ -1,0 +1,443 @@
+//! The EtherCAT transport: the cyclic loop's [`Transport`] over ethercrab 0.7 on a raw socket
+//! (docs/ethercat.md).
+//!
+//! Start-up (before the loop, on the RT thread): ethercrab's `init_single_group` (count, station
+//! addresses, SII), the SII identity of every SubDevice checked against the configuration
+//! (vendor, product, revision, serial, name: `rtmaster_ethercat::device`), then
+//! `into_pre_op_pdi`: SyncManagers and FMMUs sized from the SII TxPDO/RxPDO categories. From there
+//! the loop walks each joint's AL state as on the iceoryx2 bus (INIT with acknowledge, PRE-OP,
+//! SAFE-OP, OP): every change of a joint's requested state is one `FPWR 0x0120`.
+//!
+//! Each cycle, at the last leg's `send`: the outputs (controlword 0x6040, mode 0x6060, target
+//! torque 0x6071) go into ethercrab's PDI, and one `group.tx_rx` sends the LRW plus one
+//! `FPRD 0x0130` per SubDevice and waits for them, bounded (3/4 of a period in realtime, the
+//! lockstep reply timeout in lockstep). A joint whose AL status read came back answered the frame;
+//! its inputs (statusword 0x6041, position 0x6064, velocity 0x606C, torque 0x6077, ...) become the
+//! reply `receive` hands to the loop next cycle. The exchange is ethercrab's future polled on this
+//! thread by `rtmaster_ethercat::pdu::run_until`: no other thread, no allocation, and the only
+//! syscalls are the socket's `send`, `recv` and `ppoll`.
+
+// Joint state lives in parallel fixed-size arrays indexed by bus order, as in `cycle.rs`.
+#![allow(clippy::needless_range_loop)]
+
+use super::board::{Board, Histogram, identity};
+use super::cycle::{self, EndReason, RtOutcome, RunParams};
+use super::sink::LogSink;
+use super::transport::Transport;
+use ethercrab::subdevice_group::PreOpPdi;
+use ethercrab::{
+    Command, MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, SubDeviceState, Timeouts,
+};
+use rtmaster_ethercat::clock::monotonic_ns;
+use rtmaster_ethercat::device;
+use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
+use rtmaster_ethercat::pdu::{Pump, Wire, run_until};
+use rtmaster_ethercat::raw::RawSocket;
+use rtmaster_ethercat::regs;
+use rtmaster_shared::bus::{AL_ERROR_FLAG, ClockMode, JointReply, LegFrame, TxPdo};
+use rtmaster_shared::config::{Config, JOINTS_PER_LEG, MAX_JOINTS, MAX_LEGS};
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::Duration;
+
+const MAX_PDI: usize = MAX_JOINTS * (INPUT_LEN + OUTPUT_LEN);
+/// ethercrab's group capacity: a power of two (its `FnvIndexMap`), at least `MAX_JOINTS`.
+const MAX_SUBDEVICES: usize = MAX_JOINTS.next_power_of_two();
+/// Frames in flight at most (ethercrab: a power of two).
+const FRAMES: usize = 16;
+type Storage = PduStorage<FRAMES, { PduStorage::element_size(1100) }>;
+type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, ethercrab::DefaultLock, PreOpPdi>;
+
+/// Longest start-up (init, SII reads, PDI configuration) before it is given up.
+const STARTUP_TIMEOUT_NS: u64 = 30_000_000_000;
+
+/// What the transport counted (printed at the end of the run, docs/ethercat.md).
+#[derive(Default)]
+pub struct EthercatStats {
+    pub exchanges: u64,
+    pub wkc_complete: u64,
+    pub timeouts: u64,
+    pub errors: u64,
+    pub al_writes: u64,
+    pub al_status_reads: u64,
+    pub round_trip: Histogram,
+}
+
+pub struct EthercatBus<'a, W: Wire + 'static> {
+    md: &'static MainDevice<'static>,
+    group: Group,
+    pump: Pump<'static, W>,
+    board: &'a Board,
+    n: usize,
+    legs: usize,
+    lockstep: bool,
+    period_ns: u64,
+    lockstep_timeout_ns: u64,
+    addresses: [u16; MAX_JOINTS],
+    verdict: [u8; MAX_JOINTS],
+    /// The AL control value last written to each SubDevice (None: not yet / write failed).
+    al_written: [Option<u8>; MAX_JOINTS],
+    al_error: [bool; MAX_JOINTS],
+    al_code: [u16; MAX_JOINTS],
+    frames: [LegFrame; MAX_LEGS],
+    replies: [Option<JointReply>; MAX_JOINTS],
+    pub stats: EthercatStats,
+    pub interface: String,
+}
+
+fn state_code(s: SubDeviceState) -> u8 {
+    match s {
+        SubDeviceState::None => 0,
+        SubDeviceState::Init => 1,
+        SubDeviceState::PreOp => 2,
+        SubDeviceState::Bootstrap => 3,
+        SubDeviceState::SafeOp => 4,
+        SubDeviceState::Op => 8,
+        SubDeviceState::Other(v) => v,
+    }
+}
+
+/// A refusal of the bus as the configuration describes it (exit status 4, start-up failed).
+pub struct StartupError(pub String);
+
+impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
+    /// ethercrab's start-up on `wire`; identities are checked and entered on `board` (a mismatch
+    /// is reported like the iceoryx2 mailbox check's: the loop then refuses to start).
+    ///
+    /// The PDU storage and the MainDevice are leaked: they live as long as the process (one bus
+    /// per `run`), which lets the per-cycle futures borrow them without self-reference.
+    pub fn start(
+        cfg: &Config,
+        clock: ClockMode,
+        wire: W,
+        interface: &str,
+        board: &'a Board,
+    ) -> Result<Self, StartupError> {
+        let fail = |what: String| StartupError(format!("EtherCAT on {interface:?}: {what}"));
+        let storage: &'static Storage = Box::leak(Box::new(Storage::new()));
+        let (tx, rx, pdu_loop) = storage
+            .try_split()
+            .map_err(|_| fail("PDU storage already split".into()))?;
+        let timeouts = Timeouts {
+            pdu: Duration::from_millis(50),
+            wait_loop_delay: Duration::from_millis(1),
+            ..Default::default()
+        };
+        let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(
+            pdu_loop,
+            timeouts,
+            MainDeviceConfig::default(),
+        )));
+        let mut pump = Pump::new(tx, rx, wire);
+        let deadline = monotonic_ns() + STARTUP_TIMEOUT_NS;
+        let group = run_until(
+            &mut pump,
+            md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
+            deadline,
+        )
+        .ok_or_else(|| fail("start-up (init, SII reads) timed out".into()))?
+        .map_err(|e| fail(format!("init failed: {e}")))?;
+        let n = cfg.joint_count();
+        if group.len() != n {
+            return Err(fail(format!(
+                "found {} SubDevice(s); the configuration has {n} joints (is the segment running, \
+                 is the cable in?)",
+                group.len()
+            )));
+        }
+        let mut addresses = [0u16; MAX_JOINTS];
+        let mut verdict = [identity::UNKNOWN; MAX_JOINTS];
+        for (j, sd) in group.iter(md).enumerate() {
+            addresses[j] = sd.configured_address();
+            let got = sd.identity();
+            let name = cfg.joint_names().nth(j).unwrap_or("?");
+            let want = device::expected_identity(cfg, j).expect("joint in configuration");
+            let fields = [
+                ("vendor_id", got.vendor_id, want.vendor_id),
+                ("product_code", got.product_id, want.product_code),
+                ("revision", got.revision, want.revision),
+                ("serial", got.serial, want.serial),
+            ];
+            let mismatch = fields
+                .iter()
+                .find(|(_, g, w)| g != w)
+                .map(|(f, g, w)| {
+                    format!(
+                        "joint {name}: SII {f} is 0x{g:08X} on SubDevice {j} (0x{:04X}) but \
+                         0x{w:08X} in the configuration",
+                        sd.configured_address()
+                    )
+                })
+                .or_else(|| {
+                    (sd.name() != name).then(|| {
+                        format!(
+                            "joint {name}: SubDevice {j} (0x{:04X}) is named {:?} in its SII",
+                            sd.configured_address(),
+                            sd.name()
+                        )
+                    })
+                });
+            verdict[j] = match mismatch {
+                None => identity::OK,
+                Some(msg) => {
+                    eprintln!("rtmaster: refusing joint: {msg}");
+                    board
+                        .identity_errors
+                        .lock()
+                        .expect("identity errors")
+                        .push(msg);
+                    identity::MISMATCH
+                }
+            };
+            board.joints[j].identity.store(verdict[j], Relaxed);
+        }
+        let group = run_until(&mut pump, group.into_pre_op_pdi(md), deadline)
+            .ok_or_else(|| fail("PDI configuration timed out".into()))?
+            .map_err(|e| fail(format!("PDI configuration failed: {e}")))?;
+        for (j, sd) in group.iter(md).enumerate() {
+            let (i, o) = (sd.inputs_raw().len(), sd.outputs_raw().len());
+            if (i, o) != (INPUT_LEN, OUTPUT_LEN) {
+                return Err(fail(format!(
+                    "SubDevice {j} maps {i} input and {o} output bytes; the CST layout needs \
+                     {INPUT_LEN} and {OUTPUT_LEN} (docs/ethercat.md, \"PDO layout\")"
+                )));
+            }
+        }
+        Ok(EthercatBus {
+            md,
+            group,
+            pump,
+            board,
+            n,
+            legs: cfg.legs.len(),
+            lockstep: clock == ClockMode::Lockstep,
+            period_ns: cfg.cycle.period_ns,
+            lockstep_timeout_ns: u64::from(cfg.bus.lockstep_reply_timeout_ms) * 1_000_000,
+            addresses,
+            verdict,
+            al_written: [None; MAX_JOINTS],
+            al_error: [false; MAX_JOINTS],
+            al_code: [0; MAX_JOINTS],
+            frames: [LegFrame::default(); MAX_LEGS],
+            replies: [None; MAX_JOINTS],
+            stats: EthercatStats::default(),
+            interface: interface.to_string(),
+        })
+    }
+
+    fn deadline(&self, now: u64) -> u64 {
+        if self.lockstep {
+            now + self.lockstep_timeout_ns
+        } else {
+            now + self.period_ns * 3 / 4
+        }
+    }
+
+    /// Write AL control where the loop asks for a change, or re-acknowledge while in error.
+    fn write_al_controls(&mut self, deadline: u64) {
+        for j in 0..self.n {
+            let want =
+                self.frames[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG].requested_al_state;
+            let ack = want & rtmaster_shared::bus::AL_ACK_FLAG != 0;
+            if self.al_written[j] == Some(want) && !(ack && self.al_error[j]) {
+                continue;
+            }
+            let write =
+                Command::fpwr(self.addresses[j], regs::AL_CONTROL).send(self.md, [want, 0u8]);
+            self.stats.al_writes += 1;
+            self.al_written[j] = match run_until(&mut self.pump, write, deadline) {
+                Some(Ok(())) => Some(want),
+                _ => None,
+            };
+        }
+    }
+
+    /// The AL status register and code of joint j, read only when its state is not the one asked
+    /// for or it was in error (refusals, faults): `(status, code)`.
+    fn read_al_status(&mut self, j: usize, deadline: u64) -> Option<(u8, u16)> {
+        self.stats.al_status_reads += 1;
+        let read = Command::fprd(self.addresses[j], regs::AL_STATUS).receive_slice(self.md, 6);
+        match run_until(&mut self.pump, read, deadline) {
+            Some(Ok(b)) => Some((b[0], u16::from_le_bytes([b[4], b[5]]))),
+            _ => None,
+        }
+    }
+
+    /// One cycle's exchange (at the last leg's `send`).
+    fn exchange(&mut self) {
+        let t0 = monotonic_ns();
+        let deadline = self.deadline(t0);
+        for j in 0..self.n {
+            let id = &self.board.joints[j].identity;
+            if id.load(Relaxed) == identity::REQUESTED {
+                // A re-check after a loss: the identity read at start-up (a device swapped while
+                // lost is not noticed: docs/ethercat.md, "Not supported yet").
+                id.store(self.verdict[j], Relaxed);
+            }
+        }
+        for (j, sd) in self.group.iter(self.md).enumerate().take(self.n) {
+            let rx = &self.frames[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG];
+            CstOutputs {
+                controlword: rx.controlword,
+                modes_of_operation: rx.modes_of_operation,
+                target_torque_inc: rx.target_torque_inc,
+            }
+            .write(&mut sd.outputs_raw_mut());
+        }
+        self.write_al_controls(deadline);
+        let t_sent = monotonic_ns();
+        let res = run_until(&mut self.pump, self.group.tx_rx(self.md), deadline);
+        let t_back = monotonic_ns();
+        self.stats.exchanges += 1;
+        let resp = match res {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => {
+                self.stats.errors += 1;
+                return;
+            }
+            None => {
+                self.stats.timeouts += 1;
+                return;
+            }
+        };
+        self.stats.round_trip.record(t_back - t_sent);
+        if usize::from(resp.working_counter) == 3 * self.n {
+            self.stats.wkc_complete += 1;
+        }
+        let mut states = [0u8; MAX_JOINTS];
+        for (j, s) in resp.subdevice_states.iter().enumerate().take(self.n) {
+            states[j] = state_code(*s);
+        }
+        for j in 0..self.n {
+            let state = states[j];
+            if state == 0 {
+                // Its AL status read came back unanswered: the device did not see this frame.
+                continue;
+            }
+            let rx = self.frames[j / JOINTS_PER_LEG].joints[j % JOINTS_PER_LEG];
+            if state != rx.requested_al_state & 0x0F || self.al_error[j] {
+                if let Some((status, code)) = self.read_al_status(j, deadline) {
+                    self.al_error[j] = status & AL_ERROR_FLAG != 0;
+                    self.al_code[j] = code;
+                }
+            } else {
+                self.al_code[j] = 0;
+            }
+            let Some(sd) = self.group.iter(self.md).nth(j) else {
+                continue;
+            };
+            let i = CstInputs::read(&sd.inputs_raw());
+            let h = self.frames[j / JOINTS_PER_LEG].header;
+            self.replies[j] = Some(JointReply {
+                master_id: h.master_id,
+                // One device per slot for the whole run (a device swapped while lost is not
+                // told apart: docs/ethercat.md, "Not supported yet").
+                instance_id: 1,
+                frame_rx_ns: t_sent,
+                reply_tx_ns: t_back,
+                tx: TxPdo {
+                    cycle: h.cycle,
+                    latch_time_ns: h.sync_time_ns + h.period_ns,
+                    statusword: i.statusword,
+                    mode_display: i.mode_display,
+                    al_state: state | if self.al_error[j] { AL_ERROR_FLAG } else { 0 },
+                    al_status_code: self.al_code[j],
+                    error_code: i.error_code,
+                    position_actual_inc: i.position_actual_inc,
+                    velocity_actual_inc_s: i.velocity_actual_inc_s,
+                    torque_actual_inc: i.torque_actual_inc,
+                },
+                rejects: Default::default(),
+                joint_index: j as u8,
+                _pad: [0; 7],
+            });
+        }
+    }
+
+    /// One line for the end of the run.
+    pub fn summary(&self) -> String {
+        let s = &self.stats;
+        let c = self.pump.counters;
+        let us = |ns: u64| ns as f64 / 1000.0;
+        format!(
+            "ethercat on {}: {} exchanges, LRW WKC complete {} ({:.3} %), timeouts {}, errors {}; \
+             frames sent {} received {}, late or unknown {}, send errors {}; AL writes {}, AL \
+             status reads {}; round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs",
+            self.interface,
+            s.exchanges,
+            s.wkc_complete,
+            100.0 * s.wkc_complete as f64 / s.exchanges.max(1) as f64,
+            s.timeouts,
+            s.errors,
+            c.frames_sent,
+            c.frames_received,
+            c.late_or_unknown,
+            c.send_errors,
+            s.al_writes,
+            s.al_status_reads,
+            us(s.round_trip.quantile_ns(0.5)),
+            us(s.round_trip.quantile_ns(0.99)),
+            us(s.round_trip.quantile_ns(0.999)),
+            us(s.round_trip.max_ns()),
+        )
+    }
+}
+
+impl<W: Wire + 'static> Transport for EthercatBus<'_, W> {
+    fn receive(&mut self, master_id: u64, newest: &mut [Option<JointReply>]) {
+        for (slot, r) in newest.iter_mut().zip(self.replies.iter_mut()) {
+            if let Some(reply) = r.take()
+                && reply.master_id == master_id
+            {
+                *slot = Some(reply);
+            }
+        }
+    }
+
+    fn wait_for_replies(&mut self, timeout_ns: u64) {
+        // The exchange already waited for its frame: a missing reply is not coming later.
+        rtmaster_shared::bus::wait::sleep_until(monotonic_ns() + timeout_ns.min(self.period_ns));
+    }
+
+    fn send(&mut self, leg: usize, frame: &LegFrame) -> bool {
+        self.frames[leg] = *frame;
+        if leg + 1 == self.legs {
+            self.exchange();
+        }
+        true
+    }
+
+    fn update_connections(&mut self) {}
+}
+
+impl<W: Wire + 'static> Drop for EthercatBus<'_, W> {
+    fn drop(&mut self) {
+        eprintln!("rtmaster: {}", self.summary());
+    }
+}
+
+/// `run` with `bus.transport = "ethercat"`: the bus on `bus.interface`, then the same loop.
+pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
+    let iface = p.cfg.bus.interface.clone();
+    let wire = match RawSocket::open(&iface) {
+        Ok(w) => w,
+        Err(e) => {
+            return RtOutcome {
+                error: Some(format!("bus.interface: {e}")),
+                end: EndReason::BusSetup,
+                ..Default::default()
+            };
+        }
+    };
+    let bus = match EthercatBus::start(&p.cfg, p.clock, wire, &iface, board) {
+        Ok(b) => b,
+        Err(StartupError(e)) => {
+            return RtOutcome {
+                error: Some(e),
+                end: EndReason::StartupFailed,
+                ..Default::default()
+            };
+        }
+    };
+    board.bus_ready.store(true, Relaxed);
+    cycle::run_on(p, board, sink, bus)
+}
