@@ -1,0 +1,309 @@
+//! The EtherCAT wire for real: the software segment (`rtmaster esc-segment`, one ESC per joint),
+//! the six joint-emulator processes behind it and the master (`run --transport ethercat`), on a
+//! veth pair inside the test's own network namespace (`unshare --net`; needs root, else the test
+//! says so and passes without running). Each run is one shell script, so every process, link and
+//! namespace vanishes with it.
+
+use rtmaster_system_tests::*;
+use std::path::Path;
+use std::process::Command;
+
+/// True if this process may create a network namespace (root, or CAP_SYS_ADMIN).
+fn netns_available() -> bool {
+    Command::new("unshare")
+        .args(["--net", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+struct WireRun {
+    stdout: String,
+    stderr: String,
+    ok: bool,
+}
+
+/// One run: segment, joints, master on m0/s0. `before` is shell run before the master starts
+/// (e.g. start a capture), `during` in the background while it runs (a fault), `after` once it
+/// ended.
+fn wire_run(
+    dir: &Path,
+    clock: &str,
+    duration: &str,
+    seg_args: &str,
+    [before, during, after]: [&str; 3],
+) -> WireRun {
+    let rt = rtmaster_bin();
+    let prefix = unique_prefix("ecat");
+    let joints = joint_names().join(" ");
+    let lockstep = if clock == "lockstep" {
+        "--lockstep"
+    } else {
+        ""
+    };
+    let script = format!(
+        r#"set -u
+cd {dir}
+ip link add m0 type veth peer name s0 && ip link set m0 up && ip link set s0 up || exit 90
+{rt} esc-segment --interface s0 --prefix {prefix}s {lockstep} {seg_args} 2> seg.err &
+SEG=$!
+for i in $(seq 200); do grep -q "ESCs on" seg.err && break; sleep 0.05; done
+PIDS=""
+for j in {joints}; do {rt} joint-emulator --joint $j --prefix {prefix}s 2> $j.err & PIDS="$PIDS $!"; done
+for i in $(seq 400); do [ "$(cat *_pitch.err | grep -c ': ready')" = 6 ] && break; sleep 0.05; done
+{before}
+( {during} ) &
+DURING=$!
+{rt} run --transport ethercat --interface m0 --prefix {prefix}m --clock {clock} --duration {duration} \
+    --controller st-tdc --csv trace.csv --log-dir runs > run.out 2> run.err
+RC=$?
+wait $DURING
+{after}
+kill -TERM $SEG $PIDS; wait $SEG $PIDS
+exit $RC
+"#,
+        dir = dir.display(),
+        rt = rt.display(),
+    );
+    std::fs::write(dir.join("run.sh"), script).unwrap();
+    let out = Command::new("unshare")
+        .args(["--net", "bash"])
+        .arg(dir.join("run.sh"))
+        .output()
+        .expect("unshare");
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_default();
+    WireRun {
+        stdout: read("run.out"),
+        stderr: format!(
+            "{}\n--- segment:\n{}\n--- script:\n{}",
+            read("run.err"),
+            read("seg.err"),
+            String::from_utf8_lossy(&out.stderr)
+        ),
+        ok: out.status.success(),
+    }
+}
+
+fn sim_trace(dir: &Path, duration: &str) -> String {
+    let csv = dir.join("sim.csv");
+    let st = Command::new(rtmaster_bin())
+        .args([
+            "sim",
+            "--controller",
+            "st-tdc",
+            "--duration",
+            duration,
+            "--no-log",
+            "--csv",
+        ])
+        .arg(&csv)
+        .output()
+        .expect("sim");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    std::fs::read_to_string(csv).unwrap()
+}
+
+/// Lockstep over the wire equals `sim` bit for bit, with the RT loop's probes at 0 and every
+/// LRW's working counter complete.
+#[test]
+fn lockstep_over_ethercat_equals_sim_bit_for_bit() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("ecat_lockstep");
+    let r = wire_run(&dir, "lockstep", "0.6", "", ["true"; 3]);
+    assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 601, "header + 600 control cycles");
+    assert!(
+        trace == sim_trace(&dir, "0.6"),
+        "lockstep over EtherCAT differs from sim"
+    );
+    let line = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("steady-state loop over"))
+        .unwrap_or_else(|| panic!("{}", r.stdout));
+    assert!(line.contains(": 0 allocator calls"), "{line}");
+    assert!(
+        r.stdout
+            .contains("page faults of the RT thread: 0 minor / 0 major in the steady-state loop"),
+        "{}",
+        r.stdout
+    );
+    let ecat = r
+        .stderr
+        .lines()
+        .find(|l| l.contains("ethercat on m0:"))
+        .unwrap_or_else(|| panic!("{}", r.stderr));
+    assert!(
+        ecat.contains("(100.000 %)"),
+        "every LRW WKC complete: {ecat}"
+    );
+    assert!(ecat.contains("late or unknown 0"), "{ecat}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Wireshark's own EtherCAT dissector reads the capture of a short run on the test's veth: no
+/// malformed packet; the master sends exactly the commands ethercrab uses to reach OP and cycle;
+/// the addresses and working counters are those of six devices; the LRW outputs carry the
+/// commanded torques of the trace, cycle by cycle.
+#[test]
+fn tshark_decodes_the_wire_as_ethercat() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    if Command::new("tshark").arg("-v").output().is_err() {
+        eprintln!("skipped: tshark not installed (.ci/run installs it)");
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("ecat_tshark");
+    let before = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $! > tshark.pid; \
+        for i in $(seq 200); do grep -q Capturing tshark.err && break; sleep 0.05; done";
+    let after = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
+    let r = wire_run(&dir, "lockstep", "0.3", "", [before, "true", after]);
+    assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
+    let cap = dir.join("cap.pcapng");
+    let tshark = |args: &[&str]| {
+        let o = Command::new("tshark")
+            .arg("-r")
+            .arg(&cap)
+            .args(args)
+            .output()
+            .expect("tshark");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let malformed = tshark(&["-Y", "_ws.malformed"]);
+    assert!(
+        malformed.trim().is_empty(),
+        "malformed packets:\n{malformed}"
+    );
+    let rows = tshark(&[
+        "-Y",
+        "ecat",
+        "-T",
+        "fields",
+        "-E",
+        "aggregator=;",
+        "-e",
+        "eth.src",
+        "-e",
+        "ecat.cmd",
+        "-e",
+        "ecat.adp",
+        "-e",
+        "ecat.ado",
+        "-e",
+        "ecat.cnt",
+        "-e",
+        "ecat.data",
+    ]);
+    let n = joint_names().len() as u64;
+    let mut commands = std::collections::BTreeSet::new();
+    let mut lrw_outputs: Vec<Vec<i32>> = Vec::new();
+    let (mut replies, mut lrw_replies) = (0, 0);
+    for line in rows.lines() {
+        let f: Vec<&str> = line.split('\t').collect();
+        let list = |i: usize| {
+            f.get(i)
+                .map_or(Vec::new(), |s| s.split(';').collect::<Vec<_>>())
+        };
+        let num = |s: &str| match s.strip_prefix("0x") {
+            Some(h) => u64::from_str_radix(h, 16).unwrap_or(u64::MAX),
+            None => s.parse().unwrap_or(u64::MAX),
+        };
+        let (cmds, adps, cnts) = (list(1), list(2), list(4));
+        let from_master = f[0] == "10:10:10:10:10:10";
+        // Wireshark gives logical datagrams a logical address instead of ADP: count ADPs apart.
+        let mut ai = 0;
+        for (i, c) in cmds.iter().enumerate() {
+            let c = num(c);
+            let adp = if matches!(c, 10..=12) {
+                u64::MAX
+            } else {
+                ai += 1;
+                adps.get(ai - 1).map_or(u64::MAX, |a| num(a))
+            };
+            let wkc = cnts.get(i).map_or(u64::MAX, |w| num(w));
+            if from_master {
+                commands.insert(c);
+                assert_eq!(wkc, 0, "the master sends working counter 0: {line}");
+                if matches!(c, 4 | 5) {
+                    assert!((0x1000..0x1000 + n).contains(&adp), "FPxx station: {line}");
+                }
+                continue;
+            }
+            replies += 1;
+            match c {
+                // LRW: +1 input FMMU, +2 output FMMU, per device.
+                12 => {
+                    assert_eq!(wkc, 3 * n, "LRW working counter: {line}");
+                    lrw_replies += 1;
+                }
+                // BRD answered by every device.
+                7 => assert_eq!(wkc, n, "BRD working counter: {line}"),
+                // FPRD/FPWR/APWR: exactly one device.
+                2 | 4 | 5 => assert_eq!(wkc, 1, "single-device working counter: {line}"),
+                _ => {}
+            }
+        }
+        if from_master && cmds.first().is_some_and(|c| num(c) == 12) {
+            let data = list(5)[0].replace(':', "");
+            let bytes: Vec<u8> = (0..data.len() / 2)
+                .map(|i| u8::from_str_radix(&data[2 * i..2 * i + 2], 16).unwrap())
+                .collect();
+            // PDI layout: 6 x 17 input bytes, then 6 x 7 output bytes (controlword, mode, torque).
+            let out = &bytes[17 * n as usize..];
+            lrw_outputs.push(
+                (0..n as usize)
+                    .map(|j| i32::from_le_bytes(out[7 * j + 3..7 * j + 7].try_into().unwrap()))
+                    .collect(),
+            );
+        }
+    }
+    // ethercrab's whole vocabulary without DC: BRD, BWR, APWR, FPRD, FPWR, LRW (and no other).
+    assert_eq!(
+        commands.into_iter().collect::<Vec<_>>(),
+        [2, 4, 5, 7, 8, 12],
+        "commands the master sent (APWR, FPRD, FPWR, BRD, BWR, LRW)"
+    );
+    assert!(
+        lrw_replies >= 300 && replies > lrw_replies,
+        "{lrw_replies} LRW replies"
+    );
+    // The trace's commanded torques, in increments, appear as one contiguous run of LRWs.
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
+    let cols: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].ends_with(".torque_nm"))
+        .collect();
+    let want: Vec<Vec<i32>> = trace
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            cols.iter()
+                .map(|&c| {
+                    rtmaster_shared::units::torque_to_increments(v[c].parse().unwrap(), 1.0e-5)
+                })
+                .collect()
+        })
+        .collect();
+    assert_eq!(want.len(), 300);
+    assert!(
+        lrw_outputs
+            .windows(want.len())
+            .any(|w| w == want.as_slice()),
+        "the LRW frames do not carry the trace's torques ({} LRW frames)",
+        lrw_outputs.len()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
