@@ -128,6 +128,9 @@ fn write_results(text: &str) -> Result<(), String> {
 
 pub fn main(args: Args) -> Result<(), master::Exit> {
     let (cfg, kind, clock) = args.run.configure()?;
+    if cfg.bus.transport == rtmaster_shared::config::BusTransport::Ethercat {
+        return Err(master::ethercat_launch_hint().into());
+    }
     let cfg_for_watch = cfg.clone();
     let inject = args.run.inject.resolve(&cfg)?;
     let emulator = emulator_program(args.emulator.clone())?;

@@ -262,6 +262,17 @@ impl Segment {
     }
 }
 
+/// What `launch --transport ethercat` says instead of running (not done yet: docs/ethercat.md).
+pub fn launch_hint() -> String {
+    "launch --transport ethercat is not supported yet; run the segment, the joints and the master \
+     yourself, as root (CAP_NET_RAW and CAP_SYS_ADMIN for the namespace) in `unshare --net bash`: \
+     `ip link add m0 type veth peer name s0; ip link set m0 up; ip link set s0 up`, \
+     `rtmaster esc-segment --interface s0 --prefix seg &`, one `rtmaster joint-emulator --joint \
+     NAME --prefix seg &` per joint, then `rtmaster run --transport ethercat --interface m0` \
+     (docs/ethercat.md, \"Running it on one machine\")"
+        .to_string()
+}
+
 pub fn main(args: SegmentArgs) -> Result<(), String> {
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(p) = &args.prefix {
