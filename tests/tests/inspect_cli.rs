@@ -160,3 +160,34 @@ fn config_without_a_flag_prints_its_help_and_exits_2() {
         "{help}"
     );
 }
+
+/// One CSV layout: `inspect --csv` without `--topic` writes the trace in the layout `sim --csv`
+/// writes, header for header, with one row per logged cycle of each controller.
+#[test]
+fn inspect_csv_defaults_to_the_trace_layout_of_sim_csv() {
+    let root = log_root("inspect-csv-default");
+    let session = one_session(&root);
+    let from_log = root.join("from-log.csv");
+    let o = rtmaster(
+        &["inspect", "--csv", from_log.to_str().unwrap()],
+        Some(&session),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let from_sim = root.join("from-sim.csv");
+    run_ok(
+        Command::new(rtmaster_bin())
+            .args(["sim", "--duration", "0.3", "--no-log", "--csv"])
+            .arg(&from_sim),
+    );
+    let header = |p: &Path| {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert_eq!(header(&from_log), header(&from_sim));
+    let rows = std::fs::read_to_string(&from_log).unwrap().lines().count() - 1;
+    assert!(rows >= 300, "{rows} rows for a 0.3-s session at 1 kHz");
+}

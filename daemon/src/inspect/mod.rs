@@ -38,11 +38,13 @@ pub struct Args {
     /// Print the summary as JSON (keys documented in docs/logging.md).
     #[arg(long)]
     pub json: bool,
-    /// Write one topic's decoded messages as CSV to FILE (needs --topic).
-    #[arg(long, value_name = "FILE", requires = "topic")]
+    /// Write decoded messages as CSV to FILE: by default the control trace in `sim --csv`'s
+    /// layout (`--topic trace`), or one logged topic's fields with --topic.
+    #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Topic for --csv, e.g. /rtmaster/controller_state.
-    #[arg(long)]
+    /// Topic for --csv: `trace` (the default) or a logged topic, e.g.
+    /// /rtmaster/controller_state.
+    #[arg(long, requires = "csv")]
     pub topic: Option<String>,
     /// Write PNG plots into DIR.
     #[arg(long, value_name = "DIR")]
@@ -138,7 +140,9 @@ pub fn main(args: Args) -> Result<(), String> {
         }
         return Ok(());
     }
-    if let (Some(out), Some(t)) = (&args.csv, &args.topic) {
+    if let Some(out) = &args.csv {
+        // One CSV layout by default: the trace `sim --csv` and `run --csv` write.
+        let t = args.topic.as_deref().unwrap_or("trace");
         let rows = csv::write(&args.path, window, t, out)?;
         // A topic may rightly have no message in a window (no event); a window without a
         // single cycle is a wrong window.
