@@ -441,7 +441,7 @@ impl<'a, T: Transport> Master<'a, T> {
     fn wait(&mut self) -> Tick {
         let deadline = self.t0_ns + self.k * self.period_ns;
         if !self.lockstep {
-            wait::sleep_until_then_spin(deadline, self.p.cfg.realtime.wake_spin_us * 1000);
+            wait::sleep_until_then_spin(deadline, self.p.cfg.realtime.wake_spin_ns());
         }
         self.inject_stall();
         if self.lockstep {

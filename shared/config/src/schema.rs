@@ -345,6 +345,14 @@ fn default_wake_spin_us() -> u64 {
     0
 }
 
+impl RealtimeConfig {
+    /// `wake_spin_us` in ns, saturating so that an absurd value is refused by validation, not
+    /// wrapped.
+    pub fn wake_spin_ns(&self) -> u64 {
+        self.wake_spin_us.saturating_mul(1000)
+    }
+}
+
 fn default_cpu_latency_limit_us() -> i64 {
     0
 }

@@ -518,7 +518,7 @@ impl Config {
                 "must be -1 (no request) or a limit in [0, 2147483647] µs",
             ));
         }
-        if self.realtime.wake_spin_us * 1000 >= self.cycle.period_ns {
+        if self.realtime.wake_spin_ns() >= self.cycle.period_ns {
             return Err(ConfigError::invalid(
                 f,
                 "realtime.wake_spin_us",
