@@ -89,6 +89,11 @@ pub struct JointBoard {
     pub rejected_frames: AtomicU64,
     pub position_counts: AtomicU64,
     pub identity: AtomicU8,
+    /// The bus index a reply on this joint's service named, plus one, when it was not this
+    /// joint's (0: every reply named this slot). A process configured for another slot acts on
+    /// that slot's commands: the supervisor refuses it from its first reply, in any AL state,
+    /// without waiting for PRE-OP's mailbox check (which that process may never reach).
+    pub foreign_bus_index: AtomicU16,
     /// The joint's slot of the last frame and its newest reply (`rtmaster pdo`).
     pub pdo: PdoSlot,
     /// Controller parameters in force, f64 bits, indexed by `Tunable as usize - 1`.

@@ -544,6 +544,11 @@ impl<'a, T: Transport> Master<'a, T> {
             );
             js.becoming_lost[j] = false;
             let jb = &self.board.joints[j];
+            if let Some(r) = &js.newest[j] {
+                let named = usize::from(r.joint_index);
+                jb.foreign_bus_index
+                    .store(if named == j { 0 } else { named as u16 + 1 }, Relaxed);
+            }
             match seen {
                 Seen::Answered | Seen::Returned(_) => {
                     judged.answered += 1;

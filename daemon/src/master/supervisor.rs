@@ -8,8 +8,9 @@ use super::board::{Board, Command, identity, phase};
 use crate::sdnotify::{Notifier, Watchdog};
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::{
-    ALL, AlState, Cia402State, Identity, JointStatus, MailboxRequest, Refusal, ServiceNames,
-    StatusCommand, StatusReply, StatusRequest, Tunable, fixed_str, mailbox_abort, outcome,
+    ALL, AlState, Cia402State, Identity, IdentityMismatch, JointStatus, MailboxRequest, Refusal,
+    ServiceNames, StatusCommand, StatusReply, StatusRequest, Tunable, fixed_str, mailbox_abort,
+    outcome,
 };
 use rtmaster_shared::config::{Config, DriveFaultReaction, JOINTS_PER_LEG};
 use std::sync::Arc;
@@ -167,6 +168,34 @@ fn note_port_error(board: &Board, joint: &str, what: &str) {
     }
 }
 
+/// The refusal of `joint` whose cyclic replies name bus index `device_index`: the process was
+/// configured for that slot and acts on its commands, whatever its mailbox would say later.
+fn wrong_slot(cfg: &Config, joint: &str, device_index: usize) -> String {
+    let (leg, slot) = cfg.find_joint(joint).expect("a joint of the configuration");
+    let (device_leg, device_slot) = (device_index / JOINTS_PER_LEG, device_index % JOINTS_PER_LEG);
+    let (field, device, config) = if device_leg != leg {
+        ("leg_index", device_leg, leg)
+    } else {
+        ("slot_in_leg", device_slot, slot)
+    };
+    let whose = cfg
+        .legs
+        .get(device_leg)
+        .and_then(|l| l.joints.get(device_slot))
+        .map_or("a slot this configuration does not have".to_string(), |n| {
+            format!("{n}'s slot")
+        });
+    let m = IdentityMismatch {
+        joint: joint.to_string(),
+        field,
+        device: device.to_string(),
+        config: config.to_string(),
+    };
+    format!(
+        "{m} (its cyclic replies name bus index {device_index}, {whose}: it acts on that slot's commands)"
+    )
+}
+
 pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Supervisor, String> {
     let cfg = cfg.clone();
     let (tx, rx) = mpsc::channel::<Result<(), String>>();
@@ -214,6 +243,8 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
             let names: Vec<String> = cfg.joint_names().map(String::from).collect();
             let expected: Vec<Identity> = names.iter().map(|n| Identity::expected(&cfg, n).expect("joint")).collect();
             let mut pending: Vec<Option<(Instant, _)>> = (0..names.len()).map(|_| None).collect();
+            // Told once per joint while its replies keep naming another slot.
+            let mut slot_refused = vec![false; names.len()];
             let mut systemd = Systemd::from_env(&board);
             let mut fds_checked = Instant::now();
             // What each device said over the mailbox (for `rtmaster slaves`), and the operator
@@ -233,6 +264,20 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
                 }
                 for j in 0..names.len() {
                     let jb = &board.joints[j];
+                    let foreign = jb.foreign_bus_index.load(Relaxed);
+                    if foreign != 0 {
+                        if !slot_refused[j] {
+                            slot_refused[j] = true;
+                            let msg = wrong_slot(&cfg, &names[j], usize::from(foreign - 1));
+                            eprintln!("rtmaster: refusing joint: {msg}");
+                            board.identity_errors.lock().expect("identity errors").push(msg);
+                        }
+                        // Kept refused, whatever a mailbox answer in flight says.
+                        jb.identity.store(identity::MISMATCH, Relaxed);
+                        pending[j] = None;
+                        continue;
+                    }
+                    slot_refused[j] = false;
                     if jb.identity.load(Relaxed) == identity::REQUESTED && pending[j].is_none() {
                         match clients[j].send_copy(MailboxRequest::read_identity()) {
                             Ok(p) => pending[j] = Some((Instant::now(), p)),
@@ -600,4 +645,31 @@ pub fn snapshot(board: &Board, info: &RunInfo, cfg: &Config, ids: &[Identity]) -
         };
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrong_slot;
+    use rtmaster_shared::config::Config;
+
+    #[test]
+    fn a_reply_naming_another_slot_is_refused_with_both_slots_and_the_owner() {
+        let cfg = Config::default_config();
+        let names: Vec<&str> = cfg.joint_names().collect();
+        // Bus order is leg by leg: index 4 is the second leg's second joint.
+        let m = wrong_slot(&cfg, names[3], 4);
+        assert!(
+            m.contains(&format!("joint {}:", names[3]))
+                && m.contains("slot_in_leg is 1 on the device but 0 in the configuration")
+                && m.contains(&format!("{}'s slot", names[4])),
+            "{m}"
+        );
+        let m = wrong_slot(&cfg, names[0], 3);
+        assert!(
+            m.contains("leg_index is 1 on the device but 0 in the configuration"),
+            "{m}"
+        );
+        let m = wrong_slot(&cfg, names[0], 9);
+        assert!(m.contains("a slot this configuration does not have"), "{m}");
+    }
 }
