@@ -13,6 +13,7 @@
 mod bus_io;
 mod claim;
 pub mod drive;
+pub mod hold;
 mod joint;
 mod replica;
 

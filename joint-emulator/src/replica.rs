@@ -5,6 +5,7 @@
 //! coordinate is kept (and published). Owners overwrite the copies every cycle, so the replica is
 //! exactly the monolithic model whenever every mate's state arrives in time.
 
+use crate::hold::SetpointHold;
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
 use rtmaster_shared::model::{Encoder, JointPhys, LegIntegrator, LegState};
 
@@ -17,8 +18,8 @@ pub struct LegReplica {
     own: usize,
     encoder: Encoder,
     substep_ns: u64,
-    /// Torques in force before the newest frame (held through a late or missing frame).
-    old_torque_nm: [f64; N],
+    /// What the drives apply while no fresh setpoint is in (a late or missing frame).
+    hold: SetpointHold,
     /// Leg-mates (and self) held by their brakes: their coordinate does not move.
     braked: [bool; N],
 }
@@ -32,7 +33,7 @@ impl LegReplica {
             own,
             encoder: Encoder::for_joint(cfg, bus_index),
             substep_ns: cfg.model.substep_ns,
-            old_torque_nm: [0.0; N],
+            hold: SetpointHold::new(cfg.drive.hold_mean_of_setpoints),
             braked: [true; N],
         }
     }
@@ -40,7 +41,7 @@ impl LegReplica {
     /// Back to rest at q = 0 (a new session).
     pub fn reset(&mut self) {
         self.state = LegState::at_rest([0.0; N]);
-        self.old_torque_nm = [0.0; N];
+        self.hold.reset();
         self.braked = [true; N];
     }
 
@@ -63,24 +64,26 @@ impl LegReplica {
         }
     }
 
-    /// Advance `periods` whole periods with the torques in force (a gap of missing frames).
+    /// Advance `periods` whole periods without a frame (a gap): every drive of the leg holds the
+    /// mean of its recent setpoints (`hold.rs`).
     pub fn hold(&mut self, periods: u32) {
-        let old = self.old_torque_nm;
-        self.integrate(&old, periods * self.integrator.substeps_per_period());
+        let held = self.hold.held_nm();
+        self.integrate(&held, periods * self.integrator.substeps_per_period());
     }
 
-    /// Integrate one period: the old torques for the first `late_ns` (the frame's arrival after the
-    /// sync instant, 0 in lockstep), `torque_nm` after. `braked[j]`: joint j is held by its brake.
+    /// Integrate one period: the held torques (`hold.rs`) for the first `late_ns` (the frame's
+    /// arrival after the sync instant, 0 in lockstep), `torque_nm` after. `braked[j]`: joint j is
+    /// held by its brake.
     pub fn step_period(&mut self, torque_nm: &[f64; N], braked: [bool; N], late_ns: u64) {
         let n = self.integrator.substeps_per_period();
         let before = (late_ns.div_ceil(self.substep_ns)).min(n as u64) as u32;
         if before > 0 {
-            let old = self.old_torque_nm;
-            self.integrate(&old, before);
+            let held = self.hold.held_nm();
+            self.integrate(&held, before);
         }
         self.braked = braked;
         self.integrate(torque_nm, n - before);
-        self.old_torque_nm = *torque_nm;
+        self.hold.push(torque_nm);
     }
 
     fn integrate(&mut self, torque_nm: &[f64; N], substeps: u32) {
@@ -138,7 +141,7 @@ mod tests {
     }
 
     #[test]
-    fn a_late_frame_keeps_the_old_torque_until_it_arrives() {
+    fn a_late_frame_acts_only_from_its_arrival_the_hold_until_then() {
         let cfg = Config::default_config();
         let mut on_time = LegReplica::new(&cfg, 0, 0);
         let mut late = LegReplica::new(&cfg, 0, 0);

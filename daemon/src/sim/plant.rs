@@ -9,8 +9,9 @@
 //! (joint-emulator/src/replica.rs, `three_replicas_equal_the_monolithic_leg`), so one integration
 //! per leg here gives what lockstep's three give, at a third of the cost. What happens per frame
 //! follows `Joint::on_frame` (joint-emulator/src/joint.rs): INIT resets the leg, a gap of missing
-//! frames is integrated with the torques held, the new torque acts from the frame's instant (plus
-//! the configured transport delay), a joint whose drive is not enabled is held by its brake.
+//! frames is integrated with the torques the drives hold (`joint_emulator::hold`), the new torque
+//! acts from the frame's instant (plus the configured transport delay, the hold applying until
+//! then), a joint whose drive is not enabled is held by its brake.
 //!
 //! A frame is taken in when the master sends it and answered at the master's next `receive`, so
 //! between the two the legs stand at t_k, the instant the record of cycle k describes (what the
@@ -20,6 +21,7 @@
 
 use crate::master::Transport;
 use joint_emulator::drive::{Accepted, Drive};
+use joint_emulator::hold::SetpointHold;
 use rtmaster_shared::bus::{JointReply, LegFrame, TxPdo, increments_to_torque};
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG, MAX_JOINTS, MAX_LEGS};
 use rtmaster_shared::model::{Encoder, JointPhys, LegIntegrator, LegState};
@@ -31,8 +33,8 @@ pub struct LegPlant {
     drives: [Drive; N],
     state: LegState,
     encoders: [Encoder; N],
-    /// Torques in force before the newest frame, N·m.
-    old_torque_nm: [f64; N],
+    /// What the drives apply while no fresh setpoint is in (the emulators' rule, `hold.rs`).
+    hold: SetpointHold,
     braked: [bool; N],
     applied_inc: [i32; N],
     /// The leg stands at t_{state_cycle} (None: no frame since INIT).
@@ -66,7 +68,7 @@ impl LegPlant {
             }),
             state: LegState::at_rest([0.0; N]),
             encoders: std::array::from_fn(|s| Encoder::for_joint(cfg, leg * N + s)),
-            old_torque_nm: [0.0; N],
+            hold: SetpointHold::new(cfg.drive.hold_mean_of_setpoints),
             braked: [true; N],
             applied_inc: [0; N],
             state_cycle: None,
@@ -125,7 +127,7 @@ impl LegPlant {
         }
         if reset {
             self.state = LegState::at_rest([0.0; N]);
-            self.old_torque_nm = [0.0; N];
+            self.hold.reset();
             self.braked = [true; N];
             self.state_cycle = None;
         }
@@ -133,9 +135,9 @@ impl LegPlant {
         let n = self.state_cycle.unwrap_or(k);
         let per_period = integ.substeps_per_period();
         if k > n {
-            let old = self.old_torque_nm;
+            let held = self.hold.held_nm();
             let periods = (k - n).min(self.max_gap_periods) as u32;
-            self.integrate(integ, &old, periods * per_period);
+            self.integrate(integ, &held, periods * per_period);
         }
         let mut torque_nm = [0.0; N];
         let mut braked = [true; N];
@@ -153,12 +155,12 @@ impl LegPlant {
         }
         let before = delay_substeps.min(per_period);
         if before > 0 {
-            let old = self.old_torque_nm;
-            self.integrate(integ, &old, before);
+            let held = self.hold.held_nm();
+            self.integrate(integ, &held, before);
         }
         self.braked = braked;
         self.integrate(integ, &torque_nm, per_period - before);
-        self.old_torque_nm = torque_nm;
+        self.hold.push(&torque_nm);
         self.state_cycle = Some(k + 1);
         for s in 0..N {
             if !accepted[s] {

@@ -146,9 +146,10 @@ fn run_gapped(
     (o, rms)
 }
 
-/// Issue 11: a stall of the master (no cycle for N periods while the leg moves on with its torques
-/// held) costs no tracking beyond the physics of the hold, because the law times its samples by
-/// their latch. Gaps of 1, 3 and 8 periods at rest, accelerating, at full speed, decelerating.
+/// Issue 11: a stall of the master (no cycle for N periods while the leg moves on with its drives
+/// holding) costs no tracking beyond the physics of the hold, because the law times its samples by
+/// their latch and the drives hold the mean of their recent setpoints (joint-emulator/src/hold.rs).
+/// Gaps of 1, 3 and 8 periods at rest, accelerating, at full speed, decelerating.
 #[test]
 fn gaps_of_up_to_8_periods_barely_change_the_tracking() {
     let cfg = Config::default_config();
@@ -171,26 +172,39 @@ fn gaps_of_up_to_8_periods_barely_change_the_tracking() {
                         "{kind:?} gap {periods}@{at} {}: peak +{extra_peak}",
                         g.joint
                     );
-                    // ST-TDC's 8-period gaps are the documented exception (docs/design.md): its
-                    // torque chatters by one encoder count of velocity × M̄/L, and a held extreme of
-                    // that chatter is a real disturbance to a law whose gain sits near 2·J_eff.
-                    if kind == ControllerKind::Tdc || periods <= 3 {
-                        assert!(
-                            ratio < 1.1,
-                            "{kind:?} gap {periods}@{at} {}: RMS ×{ratio}",
-                            g.joint
-                        );
-                    } else {
-                        assert!(
-                            ratio < 1.8,
-                            "{kind:?} gap {periods}@{at} {}: RMS ×{ratio}",
-                            g.joint
-                        );
-                    }
+                    assert!(
+                        ratio < 1.1,
+                        "{kind:?} gap {periods}@{at} {}: RMS ×{ratio}",
+                        g.joint
+                    );
                 }
             }
         }
     }
+}
+
+/// The other side of the test above: drives that hold their *last* setpoint
+/// (`drive.hold_mean_of_setpoints = 1`) hold whatever extreme of ST-TDC's cycle-to-cycle chatter
+/// came last, and an 8-period gap at 12.3 s (mid-move) then costs l_knee far more than 10 %.
+#[test]
+fn holding_the_last_setpoint_through_8_periods_costs_st_tdc_its_accuracy() {
+    let mut cfg = Config::default_config();
+    cfg.drive.hold_mean_of_setpoints = 1;
+    let base = run(&cfg, ControllerKind::StTdc);
+    let gaps = [Gap {
+        at: 12300,
+        periods: 8,
+    }];
+    let (o, _) = run_gapped(&cfg, ControllerKind::StTdc, &gaps, 0);
+    let worst = o
+        .table
+        .joints
+        .iter()
+        .zip(&base.table.joints)
+        .map(|(g, b)| g.rms_error_mdeg / b.rms_error_mdeg)
+        .fold(0.0, f64::max);
+    eprintln!("MEASURED ST-TDC, last-setpoint hold, gap 8 at 12300: worst RMS ×{worst:.3}");
+    assert!(worst > 1.3, "worst RMS ×{worst}");
 }
 
 /// During a 20-period gap the leg drifts for real; the bound is on the reaction: from 0.3 s after
@@ -272,6 +286,10 @@ fn sim_over_the_master_equals_the_recorded_tables() {
             }
             "gaps-delay-6s" => {
                 cfg.cycle.duration_s = 6.0;
+                // Recorded when drives held their last setpoint through a gap and until a late
+                // one is in (since then the mean of the last 8 by default,
+                // joint-emulator/src/hold.rs): the record pins that rule.
+                cfg.drive.hold_mean_of_setpoints = 1;
                 gaps = vec![
                     Gap {
                         at: 1500,
@@ -286,6 +304,8 @@ fn sim_over_the_master_equals_the_recorded_tables() {
             }
             "no-ceiling-delay-diverges" => {
                 cfg.cycle.duration_s = 15.0;
+                // As above: recorded with the last setpoint held until the delayed one is in.
+                cfg.drive.hold_mean_of_setpoints = 1;
                 cfg.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
                 delay_us = 250.0;
             }

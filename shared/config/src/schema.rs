@@ -96,7 +96,18 @@ pub struct DriveConfig {
     pub encoder_offset_seed: u64,
     pub torque_resolution_nm: f64,
     pub watchdog_ms: u32,
+    /// A period without a fresh setpoint (a frame missing at its sync instant): the drive holds
+    /// the mean of its last this-many setpoints (1: the last one). See `joint-emulator/src/hold.rs`.
+    #[serde(default = "default_hold_mean_of_setpoints")]
+    pub hold_mean_of_setpoints: u32,
 }
+
+fn default_hold_mean_of_setpoints() -> u32 {
+    8
+}
+
+/// The most setpoints a drive averages when it holds (`drive.hold_mean_of_setpoints`).
+pub const MAX_HOLD_SETPOINTS: u32 = 16;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -258,3 +258,24 @@ fn the_live_table_is_optional_checked_and_needs_the_log() {
     .unwrap_err();
     assert!(e.to_string().contains("live.enabled"), "{e}");
 }
+
+#[test]
+fn the_setpoint_hold_is_bounded_and_defaults_to_the_mean_of_8() {
+    for bad in ["0", "17"] {
+        let e = with(|t| {
+            t.replace(
+                "hold_mean_of_setpoints = 8",
+                &format!("hold_mean_of_setpoints = {bad}"),
+            )
+        })
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("drive.hold_mean_of_setpoints") && msg.contains(bad),
+            "{msg}"
+        );
+    }
+    // A configuration written before the key existed still loads, with the default.
+    let c = with(|t| t.replace("hold_mean_of_setpoints = 8\n", "")).unwrap();
+    assert_eq!(c.drive.hold_mean_of_setpoints, 8);
+}

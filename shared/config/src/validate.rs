@@ -1,6 +1,6 @@
 //! Range and consistency checks. Each check names the dotted key path as it appears in the file.
 
-use super::{BusTransport, Config, ConfigError, JOINTS_PER_LEG, MAX_LEGS};
+use super::{BusTransport, Config, ConfigError, JOINTS_PER_LEG, MAX_HOLD_SETPOINTS, MAX_LEGS};
 
 type Check = Result<(), ConfigError>;
 
@@ -324,6 +324,14 @@ impl Config {
                 "drive.watchdog_ms",
                 self.drive.watchdog_ms,
                 "must cover at least two periods (cycle.period_ns)",
+            ));
+        }
+        if !(1..=MAX_HOLD_SETPOINTS).contains(&self.drive.hold_mean_of_setpoints) {
+            return Err(ConfigError::invalid(
+                f,
+                "drive.hold_mean_of_setpoints",
+                self.drive.hold_mean_of_setpoints,
+                &format!("must lie in [1, {MAX_HOLD_SETPOINTS}] (1: hold the last setpoint)"),
             ));
         }
         // [model]

@@ -86,7 +86,7 @@ impl Default for Identity {
 
 /// FNV-1a (64 bit) over every setting that decides which torque a joint process applies where:
 /// the legs' names and joint lists in bus order, the period, gear ratio, encoder bits, torque
-/// resolution, watchdog and every drive's torque limit. Stable across builds and processes (no
+/// resolution, watchdog, the setpoint hold and every drive's torque limit. Stable across builds and processes (no
 /// `std` hasher, whose seed and algorithm may change).
 pub fn settings_hash(cfg: &Config) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -109,6 +109,7 @@ pub fn settings_hash(cfg: &Config) -> u64 {
     eat(&cfg.drive.encoder_bits.to_le_bytes());
     eat(&cfg.drive.torque_resolution_nm.to_bits().to_le_bytes());
     eat(&cfg.drive.watchdog_ms.to_le_bytes());
+    eat(&cfg.drive.hold_mean_of_setpoints.to_le_bytes());
     for d in &cfg.robot.drives {
         eat(&d.torque_limit_nm.to_bits().to_le_bytes());
     }
