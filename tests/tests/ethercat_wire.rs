@@ -209,7 +209,7 @@ fn tshark_decodes_the_wire_as_ethercat() {
     let n = joint_names().len() as u64;
     let mut commands = std::collections::BTreeSet::new();
     let mut lrw_outputs: Vec<Vec<i32>> = Vec::new();
-    let (mut replies, mut lrw_replies) = (0, 0);
+    let (mut replies, mut lrw_replies, mut echoes_matched) = (0, 0, 0);
     for line in rows.lines() {
         let f: Vec<&str> = line.split('\t').collect();
         let list = |i: usize| {
@@ -255,16 +255,33 @@ fn tshark_decodes_the_wire_as_ethercat() {
                 _ => {}
             }
         }
-        if from_master && cmds.first().is_some_and(|c| num(c) == 12) {
+        if cmds.first().is_some_and(|c| num(c) == 12) {
             let data = list(5)[0].replace(':', "");
             let bytes: Vec<u8> = (0..data.len() / 2)
                 .map(|i| u8::from_str_radix(&data[2 * i..2 * i + 2], 16).unwrap())
                 .collect();
-            // PDI layout: 6 x 17 input bytes, then 6 x 7 output bytes (controlword, mode, torque).
-            let out = &bytes[17 * n as usize..];
+            let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]);
+            if !from_master {
+                // Each drive's echo 0x2002 (input bytes 17..19) against the cycle counter 0x2001
+                // (output bytes 7..9) of the same frame: held frames carry the answers to
+                // themselves (0: that drive has answered nothing yet).
+                let n = n as usize;
+                for j in 0..n {
+                    let (echo, counter) = (u16_at(19 * j + 17), u16_at(19 * n + 9 * j + 7));
+                    assert!(
+                        echo == 0 || echo == counter,
+                        "echo {echo} in a frame of {counter}"
+                    );
+                    echoes_matched += usize::from(echo != 0);
+                }
+                continue;
+            }
+            // PDI layout: 6 x 19 input bytes, then 6 x 9 output bytes (controlword, mode,
+            // torque, cycle counter: docs/ethercat.md, "PDO layout").
+            let out = &bytes[19 * n as usize..];
             lrw_outputs.push(
                 (0..n as usize)
-                    .map(|j| i32::from_le_bytes(out[7 * j + 3..7 * j + 7].try_into().unwrap()))
+                    .map(|j| i32::from_le_bytes(out[9 * j + 3..9 * j + 7].try_into().unwrap()))
                     .collect(),
             );
         }
@@ -278,6 +295,10 @@ fn tshark_decodes_the_wire_as_ethercat() {
     assert!(
         lrw_replies >= 300 && replies > lrw_replies,
         "{lrw_replies} LRW replies"
+    );
+    assert!(
+        echoes_matched >= 300 * n as usize,
+        "{echoes_matched} echoes"
     );
     // The trace's commanded torques, in increments, appear as one contiguous run of LRWs.
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();

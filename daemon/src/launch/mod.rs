@@ -3,6 +3,7 @@
 
 mod children;
 mod json;
+mod netns;
 
 use crate::master;
 use children::{Children, EmulatorProgram};
@@ -127,25 +128,47 @@ fn write_results(text: &str) -> Result<(), String> {
 }
 
 pub fn main(args: Args) -> Result<(), master::Exit> {
-    let (cfg, kind, clock) = args.run.configure()?;
-    if cfg.bus.transport == rtmaster_shared::config::BusTransport::Ethercat {
-        return Err(master::ethercat_launch_hint().into());
+    // `--transport ethercat` makes its own veth pair (netns.rs): `bus.interface` is its end.
+    let mut own_wire = args.run.clone();
+    own_wire.interface = Some(netns::MASTER_IFACE.into());
+    let (mut cfg, kind, clock) = own_wire.configure()?;
+    let ethercat = cfg.bus.transport == rtmaster_shared::config::BusTransport::Ethercat;
+    if !ethercat {
+        (cfg, _, _) = args.run.configure()?;
+    } else if let Some(i) = &args.run.interface {
+        return Err(format!(
+            "--interface {i}: launch --transport ethercat makes its own veth pair; for a wire of \
+             your own, start the master with `rtmaster run --transport ethercat --interface {i}`"
+        )
+        .into());
     }
-    let cfg_for_watch = cfg.clone();
     let inject = args.run.inject.resolve(&cfg)?;
     let emulator = emulator_program(args.emulator.clone())?;
     let prefix = ServiceNames::from_config(&cfg).prefix;
     let joints: Vec<String> = cfg.joint_names().map(String::from).collect();
     let total = cfg.cycle_count();
     let extras = emulator_extras(&args, &joints)?;
+    let mut wire = if ethercat {
+        let c = args.run.config.as_deref();
+        Some(netns::EthercatWire::start(
+            &mut cfg, c, clock, &emulator, &extras,
+        )?)
+    } else {
+        None
+    };
+    let cfg_for_watch = cfg.clone();
     let running = master::start(cfg, kind, clock, args.run.csv, inject)?;
     let board = running.board.clone();
+    if let Some(w) = &wire {
+        w.share_rt_lines(&board);
+    }
     let start = Instant::now();
     while !board.bus_ready.load(Relaxed) && !running.is_finished() {
         std::thread::sleep(Duration::from_millis(2));
     }
     let mut children = Children::new(board.clone());
-    if !running.is_finished() {
+    // Behind an EtherCAT segment the joints run already (its start-up needs them).
+    if !running.is_finished() && wire.is_none() {
         for (index, j) in joints.iter().enumerate() {
             let extra = extras.get(j).cloned().unwrap_or_default();
             if let Err(e) = children.spawn(
@@ -169,6 +192,9 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     while !running.is_finished() {
         std::thread::sleep(Duration::from_millis(20));
         if let Some(msg) = children.check_exits() {
+            eprintln!("\rrtmaster launch: {msg}");
+        }
+        if let Some(msg) = wire.as_mut().and_then(netns::EthercatWire::check_exits) {
             eprintln!("\rrtmaster launch: {msg}");
         }
         if let Some(line) = startup.poll(&board, &cfg_for_watch) {
@@ -197,6 +223,9 @@ pub fn main(args: Args) -> Result<(), master::Exit> {
     }
     let summary = running.wait();
     children.stop_all();
+    if let Some(w) = wire.take() {
+        w.stop();
+    }
     if args.json {
         let rt = board
             .emulator_rt

@@ -13,9 +13,12 @@
 //! `FPRD 0x0130` per SubDevice and waits for them, bounded (3/4 of a period in realtime, the
 //! lockstep reply timeout in lockstep). A joint whose AL status read came back answered the frame;
 //! its inputs (statusword 0x6041, position 0x6064, velocity 0x606C, torque 0x6077, ...) become the
-//! reply `receive` hands to the loop next cycle. The exchange is ethercrab's future polled on this
-//! thread by `rtmaster_ethercat::pdu::run_until`: no other thread, no allocation, and the only
-//! syscalls are the socket's `send`, `recv` and `ppoll`.
+//! reply `receive` hands to the loop next cycle, labelled with the cycle their echo (0x2002)
+//! names. In realtime, `receive` first reads every drive's inputs once more (one `LRD`): on the
+//! fly, the answer to frame k is in the ESC by t_{k+1}, not yet when frame k itself passed.
+//! The exchange is ethercrab's future polled on this thread by `rtmaster_ethercat::pdu::run_until`:
+//! no other thread, no allocation, and the only syscalls are the socket's `send`, `recv` and
+//! `ppoll`.
 
 // Joint state lives in parallel fixed-size arrays indexed by bus order, as in `cycle.rs`.
 #![allow(clippy::needless_range_loop)]
@@ -26,11 +29,12 @@ use super::sink::LogSink;
 use super::transport::Transport;
 use ethercrab::subdevice_group::PreOpPdi;
 use ethercrab::{
-    Command, MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, SubDeviceState, Timeouts,
+    Command, MainDevice, MainDeviceConfig, PduStorage, Reads, SubDeviceGroup, SubDeviceState,
+    Timeouts,
 };
 use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
-use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
+use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
 use rtmaster_ethercat::pdu::{Pump, Wire, run_until};
 use rtmaster_ethercat::raw::RawSocket;
 use rtmaster_ethercat::regs;
@@ -47,6 +51,12 @@ const FRAMES: usize = 16;
 type Storage = PduStorage<FRAMES, { PduStorage::element_size(1100) }>;
 type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, ethercrab::DefaultLock, PreOpPdi>;
 
+/// Logical address of the group's process image: `init_single_group` lays the one group out
+/// from 0 (ethercrab 0.7.1 `maindevice.rs`, `PdiOffset::default()`), inputs first.
+const PDI_START: u32 = 0;
+/// Most input reads at the start of a realtime cycle ([`EthercatBus::refresh_inputs`]).
+const REFRESH_READS: usize = 4;
+
 /// Longest start-up (init, SII reads, PDI configuration) before it is given up.
 const STARTUP_TIMEOUT_NS: u64 = 30_000_000_000;
 
@@ -60,6 +70,15 @@ pub struct EthercatStats {
     pub al_writes: u64,
     pub al_status_reads: u64,
     pub round_trip: Histogram,
+    /// Input reads (`LRD` at the start of a realtime cycle), failed ones, and the joints'
+    /// replies they brought in newer than the last `LRW`'s.
+    pub refreshes: u64,
+    pub refresh_timeouts: u64,
+    pub refresh_errors: u64,
+    pub refreshed: u64,
+    /// Reads repeated because some drive had not answered the last frame yet.
+    pub rereads: u64,
+    pub refresh_round_trip: Histogram,
 }
 
 pub struct EthercatBus<'a, W: Wire + 'static> {
@@ -78,6 +97,9 @@ pub struct EthercatBus<'a, W: Wire + 'static> {
     al_written: [Option<u8>; MAX_JOINTS],
     al_error: [bool; MAX_JOINTS],
     al_code: [u16; MAX_JOINTS],
+    /// Each joint's AL state (with the error flag) as its last answered AL status read gave it
+    /// (0: never answered).
+    al_state: [u8; MAX_JOINTS],
     frames: [LegFrame; MAX_LEGS],
     replies: [Option<JointReply>; MAX_JOINTS],
     pub stats: EthercatStats,
@@ -217,6 +239,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             al_written: [None; MAX_JOINTS],
             al_error: [false; MAX_JOINTS],
             al_code: [0; MAX_JOINTS],
+            al_state: [0; MAX_JOINTS],
             frames: [LegFrame::default(); MAX_LEGS],
             replies: [None; MAX_JOINTS],
             stats: EthercatStats::default(),
@@ -280,6 +303,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                 controlword: rx.controlword,
                 modes_of_operation: rx.modes_of_operation,
                 target_torque_inc: rx.target_torque_inc,
+                cycle_counter: pdo::cycle_counter(self.frames[j / JOINTS_PER_LEG].header.cycle),
             }
             .write(&mut sd.outputs_raw_mut());
         }
@@ -326,30 +350,104 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                 continue;
             };
             let i = CstInputs::read(&sd.inputs_raw());
-            let h = self.frames[j / JOINTS_PER_LEG].header;
-            self.replies[j] = Some(JointReply {
-                master_id: h.master_id,
-                // One device per slot for the whole run (a device swapped while lost is not
-                // told apart: docs/ethercat.md, "Not supported yet").
-                instance_id: 1,
-                frame_rx_ns: t_sent,
-                reply_tx_ns: t_back,
-                tx: TxPdo {
-                    cycle: h.cycle,
-                    latch_time_ns: h.sync_time_ns + h.period_ns,
-                    statusword: i.statusword,
-                    mode_display: i.mode_display,
-                    al_state: state | if self.al_error[j] { AL_ERROR_FLAG } else { 0 },
-                    al_status_code: self.al_code[j],
-                    error_code: i.error_code,
-                    position_actual_inc: i.position_actual_inc,
-                    velocity_actual_inc_s: i.velocity_actual_inc_s,
-                    torque_actual_inc: i.torque_actual_inc,
-                },
-                rejects: Default::default(),
-                joint_index: j as u8,
-                _pad: [0; 7],
-            });
+            self.al_state[j] = state | if self.al_error[j] { AL_ERROR_FLAG } else { 0 };
+            self.replies[j] = self.reply(j, &i, t_sent, t_back);
+        }
+    }
+
+    /// Joint j's reply from its inputs `i`, labelled with the cycle their echo (0x2002) names:
+    /// the frame whose outputs they answer, latched at the next sync instant (None: the drive has
+    /// answered none of this master's frames yet). The AL state is the one read last.
+    fn reply(&self, j: usize, i: &CstInputs, t_sent: u64, t_back: u64) -> Option<JointReply> {
+        let h = self.frames[j / JOINTS_PER_LEG].header;
+        let cycle = pdo::echoed_cycle(i.cycle_echo, h.cycle)?;
+        // The sync instants are a grid: t0 + k·period (realtime) or k·period (lockstep).
+        let sync_ns = h
+            .sync_time_ns
+            .saturating_sub((h.cycle - cycle) * h.period_ns);
+        Some(JointReply {
+            master_id: h.master_id,
+            // One device per slot for the whole run (a device swapped while lost is not told
+            // apart: docs/ethercat.md, "Not supported yet").
+            instance_id: 1,
+            frame_rx_ns: t_sent,
+            reply_tx_ns: t_back,
+            tx: TxPdo {
+                cycle,
+                latch_time_ns: sync_ns + h.period_ns,
+                statusword: i.statusword,
+                mode_display: i.mode_display,
+                al_state: self.al_state[j],
+                al_status_code: self.al_code[j],
+                error_code: i.error_code,
+                position_actual_inc: i.position_actual_inc,
+                velocity_actual_inc_s: i.velocity_actual_inc_s,
+                torque_actual_inc: i.torque_actual_inc,
+            },
+            rejects: Default::default(),
+            joint_index: j as u8,
+            _pad: [0; 7],
+        })
+    }
+
+    /// Realtime, at the start of a cycle: an `LRD` of every drive's inputs as latched now. On the
+    /// fly, the `LRW` at the end of cycle k reads each drive's answer to frame k−1 (its outputs
+    /// arrive with that very frame); the answer to frame k is in the ESC by t_{k+1}, and this read
+    /// hands it to cycle k+1's controller, labelled by its echo, instead of one period later
+    /// (docs/ethercat.md, "Timing"). While some drive's answer to the last frame is not in yet,
+    /// the read is repeated, at most [`REFRESH_READS`] times within a third of the period; a drive
+    /// still behind then keeps its older answer, labelled as such (the loop counts it late).
+    fn refresh_inputs(&mut self) {
+        let Some(last_sent) = (self.stats.exchanges > 0).then_some(self.frames[0].header.cycle)
+        else {
+            return;
+        };
+        let t_start = monotonic_ns();
+        let deadline = t_start + self.period_ns / 3;
+        let len = self.n * INPUT_LEN;
+        let mut inputs = [0u8; MAX_JOINTS * INPUT_LEN];
+        for _ in 0..REFRESH_READS {
+            let t_sent = monotonic_ns();
+            if t_sent >= deadline {
+                break;
+            }
+            let mut lrd = Command::fprd(0, 0);
+            lrd.command = Reads::Lrd { address: PDI_START };
+            let read = lrd.ignore_wkc().receive_slice(self.md, len as u16);
+            self.stats.refreshes += 1;
+            let res = run_until(&mut self.pump, read, deadline);
+            let t_back = monotonic_ns();
+            match res {
+                Some(Ok(data)) if data.len() == len => inputs[..len].copy_from_slice(&data),
+                Some(_) => {
+                    self.stats.refresh_errors += 1;
+                    return;
+                }
+                None => {
+                    self.stats.refresh_timeouts += 1;
+                    return;
+                }
+            }
+            self.stats.refresh_round_trip.record(t_back - t_sent);
+            let mut behind = false;
+            for j in 0..self.n {
+                if self.al_state[j] == 0 {
+                    continue;
+                }
+                let i = CstInputs::read(&inputs[j * INPUT_LEN..(j + 1) * INPUT_LEN]);
+                let Some(r) = self.reply(j, &i, t_sent, t_back) else {
+                    continue;
+                };
+                behind |= r.tx.cycle < last_sent;
+                if self.replies[j].is_none_or(|p| r.tx.cycle > p.tx.cycle) {
+                    self.replies[j] = Some(r);
+                    self.stats.refreshed += 1;
+                }
+            }
+            if !behind {
+                return;
+            }
+            self.stats.rereads += 1;
         }
     }
 
@@ -361,7 +459,9 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         format!(
             "ethercat on {}: {} exchanges, LRW WKC complete {} ({:.3} %), timeouts {}, errors {}; \
              frames sent {} received {}, late or unknown {}, send errors {}; AL writes {}, AL \
-             status reads {}; round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs",
+             status reads {}; round trip p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs; input \
+             reads {} (again {}, timeouts {}, errors {}, newer replies {}), round trip p50 {:.0} / \
+             p99 {:.0} / max {:.0} µs",
             self.interface,
             s.exchanges,
             s.wkc_complete,
@@ -378,12 +478,23 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             us(s.round_trip.quantile_ns(0.99)),
             us(s.round_trip.quantile_ns(0.999)),
             us(s.round_trip.max_ns()),
+            s.refreshes,
+            s.rereads,
+            s.refresh_timeouts,
+            s.refresh_errors,
+            s.refreshed,
+            us(s.refresh_round_trip.quantile_ns(0.5)),
+            us(s.refresh_round_trip.quantile_ns(0.99)),
+            us(s.refresh_round_trip.max_ns()),
         )
     }
 }
 
 impl<W: Wire + 'static> Transport for EthercatBus<'_, W> {
     fn receive(&mut self, master_id: u64, newest: &mut [Option<JointReply>]) {
+        if !self.lockstep {
+            self.refresh_inputs();
+        }
         for (slot, r) in newest.iter_mut().zip(self.replies.iter_mut()) {
             if let Some(reply) = r.take()
                 && reply.master_id == master_id
@@ -415,10 +526,25 @@ impl<W: Wire + 'static> Drop for EthercatBus<'_, W> {
     }
 }
 
+/// The network namespace the master's socket is opened in (None: this thread's own). Set once,
+/// before the loop starts, by `launch --transport ethercat` (`daemon/src/launch/netns.rs`).
+static MASTER_NETNS: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+
+/// Open `bus.interface` inside the network namespace file `netns` (`launch --transport ethercat`).
+pub fn set_master_netns(netns: std::path::PathBuf) -> Result<(), String> {
+    MASTER_NETNS
+        .set(netns)
+        .map_err(|p| format!("master network namespace set twice ({})", p.display()))
+}
+
 /// `run` with `bus.transport = "ethercat"`: the bus on `bus.interface`, then the same loop.
 pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     let iface = p.cfg.bus.interface.clone();
-    let wire = match RawSocket::open(&iface) {
+    let opened = match MASTER_NETNS.get() {
+        Some(ns) => RawSocket::open_in(ns, &iface),
+        None => RawSocket::open(&iface),
+    };
+    let wire = match opened {
         Ok(w) => w,
         Err(e) => {
             return RtOutcome {

@@ -12,9 +12,12 @@
 //! wrote last. Here the application is another process, so by default (`--pdi-wait-us` > 0, and
 //! always in lockstep) the segment holds a process-data frame until every live joint has answered
 //! it, bounded, so that frame k carries the replies to frame k as on the iceoryx2 bus; with
-//! `--pdi-wait-us 0` it answers on the fly and the inputs are one frame older.
+//! `--pdi-wait-us 0` it answers on the fly, as a real ESC, with each joint's newest answer. Either
+//! way each ESC's inputs carry the echo (0x2002) of the cycle counter (0x2001) of the outputs they
+//! answer, so the master labels them with the cycle they really belong to.
 
 use super::ports::Ports;
+use joint_emulator::LAUNCH_PID_ENV;
 use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
 use rtmaster_ethercat::esc::{AlOwner, Esc, LinePosition};
@@ -33,6 +36,9 @@ use std::path::PathBuf;
 const AL_REQUEST_FORWARD_NS: u64 = 5_000_000;
 /// Longest hold in lockstep (below the master's lockstep reply timeout).
 const LOCKSTEP_HOLD_NS: u64 = 100_000_000;
+/// Published cycles whose outputs' cycle counters (0x2001) are kept for the joints' echoes: a
+/// reply older than this echoes 0 ("no answer"), as one the master gave up on long ago.
+const ECHO_RING: usize = 64;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SegmentArgs {
@@ -41,6 +47,10 @@ pub struct SegmentArgs {
     pub interface: String,
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Open the interface inside this network namespace (a file such as `/run/netns/NAME`;
+    /// `launch --transport ethercat` gives its segment namespace, docs/ethercat.md).
+    #[arg(long, value_name = "FILE", hide = true)]
+    pub netns: Option<PathBuf>,
     /// Service prefix towards the joint emulators (overrides `bus.service_prefix`).
     #[arg(long)]
     pub prefix: Option<String>,
@@ -48,7 +58,7 @@ pub struct SegmentArgs {
     #[arg(long)]
     pub lockstep: bool,
     /// Realtime: hold a process-data frame up to this long for the joints' answers (0: answer on
-    /// the fly, inputs one frame old).
+    /// the fly with each joint's newest answer, as a real ESC).
     #[arg(long, default_value_t = 400)]
     pub pdi_wait_us: u64,
     /// Fault injection `JOINT_INDEX:FRAME:COUNT`: that joint's ESC passes COUNT process-data
@@ -84,6 +94,9 @@ struct Segment {
     hold_ns: u64,
     /// The last cycle each joint answered (None: never).
     answered: [Option<u64>; MAX_JOINTS],
+    /// Each ESC's cycle counter (0x2001) in the outputs published as segment cycle c, at
+    /// `c % ECHO_RING`: a joint's reply to c puts it back as its echo (0x2002).
+    counters: [[u16; MAX_JOINTS]; ECHO_RING],
     al_pending_since: Option<u64>,
     silent: Option<(usize, u64, u64)>,
     corrupt: Option<u64>,
@@ -136,6 +149,8 @@ impl Segment {
             for s in 0..JOINTS_PER_LEG {
                 let e = &self.line.escs[leg * JOINTS_PER_LEG + s];
                 let o = e.outputs().map(CstOutputs::read).unwrap_or_default();
+                self.counters[self.cycle as usize % ECHO_RING][leg * JOINTS_PER_LEG + s] =
+                    o.cycle_counter;
                 f.joints[s] = RxPdo {
                     cycle: self.cycle,
                     sync_time_ns: sync,
@@ -159,6 +174,7 @@ impl Segment {
                     continue;
                 }
                 let t = r.tx;
+                let fresh = t.cycle <= self.cycle && self.cycle - t.cycle < ECHO_RING as u64;
                 let mut b = [0u8; INPUT_LEN];
                 CstInputs {
                     statusword: t.statusword,
@@ -167,6 +183,11 @@ impl Segment {
                     velocity_actual_inc_s: t.velocity_actual_inc_s,
                     torque_actual_inc: t.torque_actual_inc,
                     error_code: t.error_code,
+                    cycle_echo: if fresh {
+                        self.counters[t.cycle as usize % ECHO_RING][j]
+                    } else {
+                        0
+                    },
                 }
                 .write(&mut b);
                 let e = &mut self.line.escs[j];
@@ -212,8 +233,10 @@ impl Segment {
         }
     }
 
-    /// One frame from the wire; the frame to send back (None: dropped as malformed).
-    fn on_frame(&mut self, frame: &mut [u8]) -> bool {
+    /// One frame from the wire, processed in place: whether to send it back (false: dropped as
+    /// malformed), and whether the joints get its outputs after it left (on the fly: the reply
+    /// does not wait for the iceoryx2 publish).
+    fn on_frame(&mut self, frame: &mut [u8]) -> (bool, bool) {
         self.counts.frames += 1;
         let holding = self.lockstep || self.hold_ns > 0;
         let mut peek = [0u8; MAX_FRAME];
@@ -221,7 +244,7 @@ impl Segment {
         peek[..n].copy_from_slice(&frame[..n]);
         if self.line.process(&mut peek[..n]).is_err() {
             self.counts.malformed += 1;
-            return false;
+            return (false, false);
         }
         let pd = self
             .line
@@ -238,7 +261,7 @@ impl Segment {
         }
         if !pd {
             frame[..n].copy_from_slice(&peek[..n]);
-            return true;
+            return (true, false);
         }
         self.counts.pd_frames += 1;
         self.apply_silence();
@@ -253,27 +276,44 @@ impl Segment {
             }
         } else {
             frame[..n].copy_from_slice(&peek[..n]);
-            self.publish();
         }
         if self.corrupt == Some(self.counts.pd_frames) {
             frame[14] ^= 0x40;
         }
-        true
+        (true, !holding)
     }
 }
 
-/// What `launch --transport ethercat` says instead of running (not done yet: docs/ethercat.md).
-pub fn launch_hint() -> String {
-    "launch --transport ethercat is not supported yet; run the segment, the joints and the master \
-     yourself, as root (CAP_NET_RAW and CAP_SYS_ADMIN for the namespace) in `unshare --net bash`: \
-     `ip link add m0 type veth peer name s0; ip link set m0 up; ip link set s0 up`, \
-     `rtmaster esc-segment --interface s0 --prefix seg &`, one `rtmaster joint-emulator --joint \
-     NAME --prefix seg &` per joint, then `rtmaster run --transport ethercat --interface m0` \
-     (docs/ethercat.md, \"Running it on one machine\")"
-        .to_string()
+/// Started by `launch --transport ethercat` (it sets [`LAUNCH_PID_ENV`]): stop when `launch` dies,
+/// as its joint emulators do (`joint-emulator/src/lib.rs`), so a killed `launch` leaves no segment
+/// answering in its namespace; refuse to start if `launch` is gone already.
+fn stop_with_launch() -> Result<(), String> {
+    let Ok(v) = std::env::var(LAUNCH_PID_ENV) else {
+        return Ok(());
+    };
+    let pid: libc::pid_t = v
+        .parse()
+        .map_err(|_| format!("environment {LAUNCH_PID_ENV}={v:?}: not a process id"))?;
+    // SAFETY: prctl with PR_SET_PDEATHSIG takes a signal number only.
+    if unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) } != 0 {
+        return Err(format!(
+            "prctl(PR_SET_PDEATHSIG): {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    // SAFETY: signal 0 only checks that the process exists.
+    if unsafe { libc::kill(pid, 0) } != 0
+        && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH)
+    {
+        return Err(format!(
+            "rtmaster launch (pid {pid}, {LAUNCH_PID_ENV}) is gone: nobody would stop this segment"
+        ));
+    }
+    Ok(())
 }
 
 pub fn main(args: SegmentArgs) -> Result<(), String> {
+    stop_with_launch()?;
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(p) = &args.prefix {
         cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
@@ -290,7 +330,11 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         .as_deref()
         .map(|s| parse_silent(s, n))
         .transpose()?;
-    let mut sock = RawSocket::open(&args.interface).map_err(|e| e.to_string())?;
+    let mut sock = match &args.netns {
+        Some(ns) => RawSocket::open_in(ns, &args.interface),
+        None => RawSocket::open(&args.interface),
+    }
+    .map_err(|e| e.to_string())?;
     let ports = Ports::create(&cfg)?;
     // The joints also wait for their mailbox services; this process owns them (unused: the
     // identity travels in the SII).
@@ -323,6 +367,7 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         lockstep: args.lockstep,
         hold_ns: args.pdi_wait_us * 1000,
         answered: [None; MAX_JOINTS],
+        counters: [[0; MAX_JOINTS]; ECHO_RING],
         al_pending_since: None,
         silent,
         corrupt: args.inject_corrupt,
@@ -365,8 +410,12 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         }
         seg.take_replies();
         while let Ok(Some(len)) = sock.recv(&mut buf, 0) {
-            if seg.on_frame(&mut buf[..len]) {
+            let (reply, publish) = seg.on_frame(&mut buf[..len]);
+            if reply {
                 let _ = sock.send(&buf[..len]);
+            }
+            if publish {
+                seg.publish();
             }
         }
         if seg

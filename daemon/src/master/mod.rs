@@ -17,7 +17,7 @@ mod sink;
 mod supervisor;
 
 pub use client::{StatusArgs, stop_main};
-pub use ethercat_segment::launch_hint as ethercat_launch_hint;
+pub use ethercat::set_master_netns;
 
 use board::Board;
 pub use cycle::{Injections, MAX_STALLS, Master, RunParams};

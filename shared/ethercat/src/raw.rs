@@ -7,6 +7,8 @@ use crate::pdu::Wire;
 use crate::wire::ETHERTYPE;
 use std::ffi::CString;
 use std::io;
+use std::os::fd::AsRawFd;
+use std::path::Path;
 
 pub struct RawSocket {
     fd: i32,
@@ -66,6 +68,34 @@ impl RawSocket {
         }
     }
 
+    /// [`RawSocket::open`] inside the network namespace `netns` (a file such as
+    /// `/run/netns/NAME`). setns(2) with `CLONE_NEWNET` moves only the calling thread, so this
+    /// thread enters the namespace for the interface lookup and the `socket`/`bind` calls, then
+    /// returns to its own; a socket stays in the namespace it was made in (and keeps it alive).
+    /// Needs CAP_SYS_ADMIN. `rtmaster launch --transport ethercat` opens the master's and the
+    /// segment's sockets so, each in a namespace of its own (`daemon/src/launch/netns.rs`).
+    pub fn open_in(netns: &Path, interface: &str) -> io::Result<RawSocket> {
+        let within = |e: io::Error| {
+            io::Error::new(
+                e.kind(),
+                format!("network namespace {}: {e}", netns.display()),
+            )
+        };
+        let own = std::fs::File::open("/proc/thread-self/ns/net").map_err(within)?;
+        let target = std::fs::File::open(netns).map_err(within)?;
+        setns(&target).map_err(within)?;
+        let opened = RawSocket::open(interface).map_err(within);
+        // Back to this thread's own namespace, or fail: later sockets of this thread must not
+        // land in the segment's namespace unawares.
+        setns(&own).map_err(|e| {
+            io::Error::new(
+                e.kind(),
+                format!("returning from network namespace {}: {e}", netns.display()),
+            )
+        })?;
+        opened
+    }
+
     pub fn fd(&self) -> i32 {
         self.fd
     }
@@ -84,6 +114,16 @@ impl RawSocket {
         // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
         let r = unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
         r > 0 && p.revents & libc::POLLIN != 0
+    }
+}
+
+/// This thread into the network namespace `ns` (setns(2)).
+fn setns(ns: &std::fs::File) -> io::Result<()> {
+    // SAFETY: a valid descriptor of a namespace file; affects only the calling thread.
+    if unsafe { libc::setns(ns.as_raw_fd(), libc::CLONE_NEWNET) } == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
     }
 }
 

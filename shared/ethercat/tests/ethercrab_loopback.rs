@@ -108,6 +108,7 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
                 velocity_actual_inc_s: -(i as i32),
                 torque_actual_inc: 7,
                 error_code: 0,
+                cycle_echo: cycle as u16 + 1,
             }
             .write(&mut b);
             e.set_inputs(&b);
@@ -117,6 +118,7 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
                 controlword: 0x000F,
                 modes_of_operation: 10,
                 target_torque_inc: 100 * i as i32 - cycle,
+                cycle_counter: cycle as u16 + 2,
             }
             .write(&mut sd.outputs_raw_mut());
         }
@@ -128,11 +130,13 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
             let got = CstInputs::read(&sd.inputs_raw());
             assert_eq!(got.position_actual_inc, 1000 * i as i32 + cycle);
             assert_eq!(got.velocity_actual_inc_s, -(i as i32));
+            assert_eq!(got.cycle_echo, cycle as u16 + 1);
         }
         for (i, e) in pump.wire.line.escs.iter().enumerate() {
             let o = CstOutputs::read(e.outputs().unwrap());
             assert_eq!(o.target_torque_inc, 100 * i as i32 - cycle);
             assert_eq!((o.controlword, o.modes_of_operation), (0x000F, 10));
+            assert_eq!(o.cycle_counter, cycle as u16 + 2);
         }
     }
     assert_eq!(pump.counters.late_or_unknown, 0);
