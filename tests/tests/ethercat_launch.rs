@@ -157,7 +157,14 @@ fn launch_over_ethercat_deletes_stale_namespaces_and_cleans_up_after_a_failure()
         "sleeper",
         Command::new("ip").args(["netns", "exec", &in_use, "sleep", "60"]),
     );
-    std::thread::sleep(Duration::from_millis(200));
+    let inside = || {
+        Command::new("ip")
+            .args(["netns", "pids", &in_use])
+            .output()
+            .ok()
+            .filter(|o| !o.stdout.is_empty())
+    };
+    poll(Duration::from_secs(10), inside).expect("a process in the namespace in use");
     let out = launch(
         &prefix,
         &dir,
