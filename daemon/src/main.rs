@@ -38,7 +38,7 @@ enum Command {
     /// Copy every readable message of a (crashed) log into a finished, indexed MCAP file.
     Recover(inspect::RecoverArgs),
     /// Finish every crashed log under a log folder in place (what `run` does at its start).
-    Salvage(logger::salvage::SalvageArgs),
+    Salvage(inspect::salvage::SalvageArgs),
     /// Feed synthetic records through the logger (crash tests, benchmark).
     #[command(hide = true)]
     LogSelftest(logger::selftest::Args),
@@ -125,7 +125,7 @@ fn main() -> ExitCode {
         Command::Recover(a) => {
             inspect::recover::main(a).map_err(|(code, reason)| master::Exit { code, reason })
         }
-        Command::Salvage(a) => logger::salvage::main(a).map_err(master::Exit::from),
+        Command::Salvage(a) => inspect::salvage::main(a).map_err(master::Exit::from),
         Command::LogSelftest(a) => logger::selftest::main(a).map_err(master::Exit::from),
         Command::Config(a) => config_main(a).map_err(master::Exit::from),
         Command::Status(a) => ops::status_main(a).map_err(master::Exit::from),

@@ -7,7 +7,7 @@
 pub use rtmaster_config as config;
 pub use rtmaster_config::units;
 pub use rtmaster_control::{control, metrics, model, trajectory};
-pub use rtmaster_log::{cdr, record};
+pub use rtmaster_log::{cdr, record, topics};
 pub use rtmaster_rt as rt;
 
 /// The bus: what it carries (`rtmaster-protocol`) and the iceoryx2 transport that carries it

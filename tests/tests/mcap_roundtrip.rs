@@ -3,9 +3,9 @@
 
 use rtmaster::inspect::{self, Window};
 use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
-use rtmaster_shared::cdr::schema::topic;
 use rtmaster_shared::config::Config;
 use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
+use rtmaster_shared::topics;
 use rtmaster_system_tests::temp_dir;
 
 fn info(cfg: &Config, session: &str) -> RunInfo {
@@ -36,8 +36,8 @@ fn every_cycle_comes_back_equal_and_in_order() {
 
     let log = inspect::load(&dir.join("rt"), Window::default()).unwrap();
     assert!(log.complete());
-    for t in topic::PER_CYCLE {
-        assert_eq!(log.topic_counts[t], n, "{t}");
+    for (_, t) in topics::per_cycle() {
+        assert_eq!(log.topic_counts[t.name], n, "{}", t.name);
     }
     assert_eq!(log.controller.len() as u64, n);
     assert_eq!(log.timing.len() as u64, n);

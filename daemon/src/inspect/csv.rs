@@ -5,9 +5,10 @@
 //! `--topic trace` writes the per-cycle trace instead, in the one layout [`TraceCsv`] that
 //! `rtmaster sim --csv` and `run`/`launch --csv` write too.
 
-use super::load::{Msg, Window, load, scan};
-use rtmaster_shared::cdr::schema::topic;
+use super::load::{Window, load, scan};
+use rtmaster_shared::cdr::decode::Columns;
 use rtmaster_shared::record::JointCycle;
+use rtmaster_shared::topics;
 use std::fmt::Display;
 use std::io::Write;
 use std::path::Path;
@@ -107,97 +108,25 @@ fn quote(s: &str) -> String {
     }
 }
 
-/// Adds `name[i]` columns while the header is being built (first message); every row appends
+/// Adds the column names while the header is being built (first message); every row appends
 /// its values.
 struct Row<'a> {
     header: Option<&'a mut Vec<String>>,
     cells: Vec<String>,
 }
 
-impl Row<'_> {
-    fn cell(&mut self, name: &str, v: impl Display) {
+impl Columns for Row<'_> {
+    fn cell(&mut self, name: &str, v: &dyn Display) {
         if let Some(h) = self.header.as_mut() {
             h.push(name.to_string());
         }
         self.cells.push(quote(&v.to_string()));
     }
-    fn array<T: Display>(&mut self, name: &str, v: &[T]) {
-        for (i, x) in v.iter().enumerate() {
-            if let Some(h) = self.header.as_mut() {
-                h.push(format!("{name}[{i}]"));
-            }
-            self.cells.push(quote(&x.to_string()));
+    fn element(&mut self, name: &str, i: usize, v: &dyn Display) {
+        if let Some(h) = self.header.as_mut() {
+            h.push(format!("{name}[{i}]"));
         }
-    }
-}
-
-pub fn topics() -> [&'static str; 5] {
-    [
-        topic::JOINT_STATES,
-        topic::CONTROLLER_STATE,
-        topic::CYCLE_TIMING,
-        topic::DIAGNOSTICS,
-        topic::ROSOUT,
-    ]
-}
-
-fn fill(r: &mut Row<'_>, msg: &Msg) {
-    match msg {
-        Msg::JointState(m) => {
-            r.cell("stamp_ns", m.stamp_ns);
-            r.array("name", &m.name);
-            r.array("position", &m.position);
-            r.array("velocity", &m.velocity);
-            r.array("effort", &m.effort);
-        }
-        Msg::ControllerState(m) => {
-            r.cell("stamp_ns", m.stamp_ns);
-            r.cell("cycle", m.cycle);
-            r.cell("time_s", m.time_s);
-            r.cell("controller", &m.controller);
-            for (name, v) in m.float_fields() {
-                r.array(name, v);
-            }
-            r.array("position_counts", &m.position_counts);
-            r.array("statusword", &m.statusword);
-            r.array("al_status_code", &m.al_status_code);
-            r.array("al_state", &m.al_state);
-            r.array("reply_ok", &m.reply_ok);
-            r.array("consecutive_misses", &m.consecutive_misses);
-        }
-        Msg::CycleTiming(m) => {
-            r.cell("stamp_ns", m.stamp_ns);
-            r.cell("cycle", m.cycle);
-            r.cell("time_s", m.time_s);
-            r.cell("wake_latency_us", m.wake_latency_us);
-            r.cell("compute_us", m.compute_us);
-            r.cell("round_trip_us", m.round_trip_us);
-            r.cell("wkc_answered", m.wkc_answered);
-            r.cell("wkc_expected", m.wkc_expected);
-            r.cell("wkc_verdict", m.wkc_verdict);
-            r.cell("missed_deadlines_total", m.missed_deadlines_total);
-            r.cell("log_drops_total", m.log_drops_total);
-        }
-        Msg::Rosout(m) => {
-            r.cell("stamp_ns", m.stamp_ns);
-            r.cell("level", m.level);
-            r.cell("name", &m.name);
-            r.cell("msg", &m.msg);
-            r.cell("file", &m.file);
-            r.cell("function", &m.function);
-            r.cell("line", m.line);
-        }
-        Msg::Diagnostics(m) => {
-            r.cell("stamp_ns", m.stamp_ns);
-            for (i, s) in m.status.iter().enumerate() {
-                r.cell(&format!("status[{i}].level"), s.level);
-                r.cell(&format!("status[{i}].name"), &s.name);
-                r.cell(&format!("status[{i}].message"), &s.message);
-                for (k, v) in &s.values {
-                    r.cell(&format!("status[{i}].{k}"), v);
-                }
-            }
-        }
+        self.cells.push(quote(&v.to_string()));
     }
 }
 
@@ -206,10 +135,10 @@ pub fn write(path: &Path, window: Window, t: &str, out: &Path) -> Result<usize, 
     if t == TRACE {
         return write_trace(path, window, out);
     }
-    if !topics().contains(&t) {
+    if topics::find(t).is_none() {
         return Err(format!(
             "unknown topic {t}; one of {} or {TRACE} (the layout of sim --csv)",
-            topics().join(", ")
+            topics::names().collect::<Vec<_>>().join(", ")
         ));
     }
     let e = |e: std::io::Error| format!("{}: {e}", out.display());
@@ -225,7 +154,7 @@ pub fn write(path: &Path, window: Window, t: &str, out: &Path) -> Result<usize, 
             header: (rows == 0).then_some(&mut header),
             cells: Vec::new(),
         };
-        fill(&mut row, &msg);
+        msg.columns(&mut row);
         let cells = row.cells;
         let mut line = || -> std::io::Result<()> {
             if rows == 0 {

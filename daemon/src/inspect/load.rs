@@ -2,10 +2,11 @@
 //! ([`scan`], constant memory, for summaries and CSV of hour-long logs) or collected ([`load`]).
 
 use super::read::{self, FileReport, Item};
+pub use rtmaster_shared::cdr::decode::Msg;
 use rtmaster_shared::cdr::decode::{
-    self, ControllerStateMsg, CycleTimingMsg, DiagnosticArrayMsg, JointStateMsg, LogMsg,
+    ControllerStateMsg, CycleTimingMsg, DiagnosticArrayMsg, JointStateMsg, LogMsg,
 };
-use rtmaster_shared::cdr::schema::topic;
+use rtmaster_shared::topics;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -70,29 +71,17 @@ impl LogInfo {
     }
 }
 
-/// One decoded message.
-#[derive(Debug, Clone)]
-pub enum Msg {
-    JointState(JointStateMsg),
-    /// Boxed: five times the size of the others.
-    ControllerState(Box<ControllerStateMsg>),
-    CycleTiming(CycleTimingMsg),
-    Rosout(LogMsg),
-    Diagnostics(DiagnosticArrayMsg),
+/// `data` decoded as a message of topic `t` by the topic table's decoder; `None` for a topic
+/// rtmaster does not log.
+pub(super) fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
+    topics::decode(t, data)
+        .transpose()
+        .map_err(|e| format!("{t}: {e}"))
 }
 
-pub(super) fn decode_msg(t: &str, data: &[u8]) -> Result<Option<Msg>, String> {
-    let e = |e: rtmaster_shared::cdr::CdrError| format!("{t}: {e}");
-    Ok(Some(match t {
-        topic::JOINT_STATES => Msg::JointState(decode::joint_state(data).map_err(e)?),
-        topic::CONTROLLER_STATE => {
-            Msg::ControllerState(Box::new(decode::controller_state(data).map_err(e)?))
-        }
-        topic::CYCLE_TIMING => Msg::CycleTiming(decode::cycle_timing(data).map_err(e)?),
-        topic::ROSOUT => Msg::Rosout(decode::log(data).map_err(e)?),
-        topic::DIAGNOSTICS => Msg::Diagnostics(decode::diagnostic_array(data).map_err(e)?),
-        _ => return Ok(None),
-    }))
+/// True unless `topic` is one this build logs and `schema_text` is not its schema.
+fn current_schema(topic: &str, schema_text: &[u8]) -> bool {
+    topics::find(topic).is_none_or(|(_, t)| t.schema_text().as_bytes() == schema_text)
 }
 
 /// Reads every file of the log in order and hands each message of `topics` (all if `None`)
@@ -107,8 +96,27 @@ pub fn scan(
     for file in read::log_files(path)? {
         let mut channels: HashMap<u16, String> = HashMap::new();
         let mut unknown_channel = 0u64;
+        let mut schemas: HashMap<u16, Vec<u8>> = HashMap::new();
+        // Channels of a logged topic whose schema text is not this build's: an older log
+        // format, whose bytes this build's decoders would misread.
+        let mut foreign: HashMap<u16, u64> = HashMap::new();
         let report = read::read_file(&file, |item| match item {
-            Item::Channel { id, topic, .. } => {
+            Item::Schema { id, data, .. } => {
+                schemas.insert(id, data);
+            }
+            Item::Channel {
+                id,
+                schema_id,
+                topic,
+                ..
+            } => {
+                if schemas
+                    .get(&schema_id)
+                    .is_some_and(|text| !current_schema(&topic, text))
+                {
+                    // A finished file repeats its definitions in the summary: keep the count.
+                    foreign.entry(id).or_insert(0);
+                }
                 channels.insert(id, topic);
             }
             Item::Metadata { name, metadata } if name == "rtmaster" && info.metadata.is_empty() => {
@@ -133,6 +141,10 @@ pub fn scan(
                     return;
                 };
                 *info.topic_counts.entry(t.clone()).or_default() += 1;
+                if let Some(n) = foreign.get_mut(&header.channel_id) {
+                    *n += 1;
+                    return;
+                }
                 if topics.is_some_and(|ts| !ts.contains(&t.as_str()))
                     || !window.contains(info.time_s(header.log_time))
                 {
@@ -146,6 +158,15 @@ pub fn scan(
             }
             _ => {}
         })?;
+        for (id, n) in foreign.iter().filter(|(_, n)| **n > 0) {
+            info.decode_errors.push(format!(
+                "{}: {n} messages on {} not decoded: the file's schema for it differs from this \
+                 build's (a log format of another rtmaster version; the mcap and rosbags readers \
+                 decode it with the schema the file carries)",
+                file.display(),
+                channels.get(id).map_or("?", String::as_str)
+            ));
+        }
         if unknown_channel > 0 {
             info.decode_errors.push(format!(
                 "{}: {unknown_channel} messages on channels never defined (their definition was \
@@ -186,4 +207,59 @@ pub fn load(path: &Path, window: Window) -> Result<Log, String> {
         Msg::Diagnostics(m) => log.diagnostics.push(m),
     })?;
     Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mcap::records::MessageHeader;
+    use rtmaster_shared::cdr::schema::topic;
+    use std::collections::BTreeMap;
+
+    /// One message on `/rtmaster/cycle_timing`, under the schema `text`.
+    fn file_with_schema(path: &Path, text: &str) {
+        let mut w = mcap::Writer::new(std::fs::File::create(path).unwrap()).unwrap();
+        let sid = w
+            .add_schema("rtmaster_msgs/msg/CycleTiming", "ros2msg", text.as_bytes())
+            .unwrap();
+        let ch = w
+            .add_channel(sid, topic::CYCLE_TIMING, "cdr", &BTreeMap::new())
+            .unwrap();
+        let mut cdr = rtmaster_shared::cdr::CdrWriter::default();
+        let (_, t) = topics::find(topic::CYCLE_TIMING).unwrap();
+        if let topics::Encoder::Cycle(encode) = t.encoder {
+            let ctx = topics::CycleContext { joint_names: &[] };
+            encode(&mut cdr, 5, &ctx, &Default::default());
+        }
+        let header = MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: 5,
+            publish_time: 5,
+        };
+        w.write_to_known_channel(&header, cdr.bytes()).unwrap();
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn a_logged_topic_under_another_schema_is_reported_not_misread() {
+        let dir = std::env::temp_dir().join(format!("rtmaster-load-schema-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (current, old) = (dir.join("current.mcap"), dir.join("old.mcap"));
+        let (_, t) = topics::find(topic::CYCLE_TIMING).unwrap();
+        file_with_schema(&current, &t.schema_text());
+        file_with_schema(&old, "float64 wake_latency_us\n");
+        let log = load(&current, Window::default()).unwrap();
+        assert_eq!((log.timing.len(), log.decode_errors.len()), (1, 0));
+        let log = load(&old, Window::default()).unwrap();
+        assert!(log.timing.is_empty());
+        assert_eq!(log.topic_counts[topic::CYCLE_TIMING], 1);
+        assert_eq!(log.decode_errors.len(), 1, "{:?}", log.decode_errors);
+        assert!(
+            log.decode_errors[0].contains("schema for it differs"),
+            "{:?}",
+            log.decode_errors
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -22,6 +22,7 @@ pub mod plot;
 pub mod read;
 pub mod records;
 pub mod recover;
+pub mod salvage;
 pub mod sessions;
 pub mod summary;
 

@@ -6,6 +6,7 @@ use super::records::{Limits, Loss};
 use crate::logger::files;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Writer};
+use rtmaster_shared::topics::{TOPICS, Topic};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -48,7 +49,7 @@ pub enum Rebuilt {
     /// A copy of the definition further on in the file (a finished file's summary section).
     LaterRecord,
     /// The channels every rtmaster log defines, in the logger's order
-    /// (`rtmaster_shared::cdr::schema::LOGGED`), accepted only when the channel's messages decode
+    /// (`rtmaster_shared::topics::TOPICS`), accepted only when the channel's messages decode
     /// as that type.
     LoggerTable,
 }
@@ -108,14 +109,12 @@ fn definitions(source: &File, path: &Path, limits: Limits) -> Result<Definitions
     Ok(d)
 }
 
-/// The definition rtmaster's logger gives channel `id`, if `data` (one of its messages) decodes
-/// as that channel's type: (schema name, schema text, topic).
-fn logger_channel(id: u16, data: &[u8]) -> Option<(&'static str, String, &'static str)> {
-    use rtmaster_shared::cdr::schema::LOGGED;
+/// The topic rtmaster's logger gives channel `id`, if `data` (one of its messages) decodes as
+/// that topic's type.
+fn logger_channel(id: u16, data: &[u8]) -> Option<&'static Topic> {
     // The logger adds them in this order, and the MCAP writer numbers channels from 1.
-    let (topic, ty) = LOGGED.get(usize::from(id).checked_sub(1)?)?;
-    matches!(super::load::decode_msg(topic, data), Ok(Some(_)))
-        .then(|| (ty.name, ty.schema_text(), *topic))
+    let t = TOPICS.get(usize::from(id).checked_sub(1)?)?;
+    t.decode(data).is_ok().then_some(t)
 }
 
 /// `<output>.recovering`: the copy is written there and renamed over `output` at the end, so an
@@ -215,7 +214,7 @@ pub fn recover_into(
         |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
     // Like every writer of ours: held while writing, so a salvage never takes the half-written
     // output for a crashed log.
-    let _ = crate::logger::salvage::lock_for_writing(&out_file);
+    let _ = files::lock_for_writing(&out_file);
     let mut writer: Writer<BufWriter<File>> = crate::logger::write_options(3)
         .create(BufWriter::new(out_file))
         .map_err(|x| e("start MCAP", &x))?;
@@ -405,24 +404,19 @@ fn rebuild_channel(
         let ch = writer.add_channel(sid, topic, encoding, metadata).ok()?;
         return Some((ch, Rebuilt::LaterRecord, topic.clone()));
     }
-    let (name, text, topic) = logger_channel(id, data)?;
+    let t = logger_channel(id, data)?;
     let sid = writer
         .add_schema(
-            name,
-            rtmaster_shared::cdr::schema::ENCODING,
-            text.as_bytes(),
+            t.schema_name(),
+            t.schema_encoding,
+            t.schema_text().as_bytes(),
         )
         .ok()?;
     let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
     let ch = writer
-        .add_channel(
-            sid,
-            topic,
-            rtmaster_shared::cdr::schema::MESSAGE_ENCODING,
-            &meta,
-        )
+        .add_channel(sid, t.name, t.message_encoding, &meta)
         .ok()?;
-    Some((ch, Rebuilt::LoggerTable, topic.to_string()))
+    Some((ch, Rebuilt::LoggerTable, t.name.to_string()))
 }
 
 /// `rtmaster recover`. Exit 0 only if every message of the input was copied and nothing was

@@ -8,7 +8,7 @@
 //! already taken off the RT queue.
 
 use crossbeam::queue::ArrayQueue;
-use rtmaster_shared::cdr::schema::LOGGED;
+use rtmaster_shared::topics;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
@@ -31,7 +31,7 @@ pub struct Client {
     pub addr: SocketAddr,
     pub queue: ArrayQueue<Outgoing>,
     /// The client's subscription id per topic, or [`NONE`].
-    subscription: [AtomicU64; LOGGED.len()],
+    subscription: [AtomicU64; topics::COUNT],
     /// Keep one cycle in `decimation` of the per-cycle topics (1: full rate), from the URL's
     /// `?max_rate_hz=` (docs/live.md).
     pub decimation: u64,
@@ -208,7 +208,7 @@ impl Feed {
         self.refresh();
         self.clients
             .iter()
-            .any(|c| (0..LOGGED.len()).any(|t| c.subscription(t).is_some()))
+            .any(|c| (0..topics::COUNT).any(|t| c.subscription(t).is_some()))
     }
 
     /// One encoded message of `topic`, as the log wrote it. `cycle` decides decimation of the

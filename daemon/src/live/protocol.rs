@@ -3,7 +3,7 @@
 //! `serverInfo`, `advertise` and `status` (JSON text), the clients' `subscribe` and `unsubscribe`,
 //! and the binary `messageData` frame. Pure: no I/O, so it is unit-tested byte for byte.
 
-use rtmaster_shared::cdr::schema::{self, LOGGED};
+use rtmaster_shared::topics::{self, TOPICS};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
@@ -14,7 +14,7 @@ pub const OP_MESSAGE_DATA: u8 = 0x01;
 /// Bytes before the payload of a message frame: opcode, subscription id (u32), time (u64).
 pub const MESSAGE_HEADER_BYTES: usize = 1 + 4 + 8;
 
-/// Channel id of the topic at `index` in [`LOGGED`] (ids start at 1).
+/// Channel id of the topic at `index` in [`TOPICS`] (ids start at 1).
 pub fn channel_id(index: usize) -> u32 {
     index as u32 + 1
 }
@@ -22,7 +22,7 @@ pub fn channel_id(index: usize) -> u32 {
 /// The topic index of a channel id, if it is one of ours.
 pub fn topic_of_channel(id: u64) -> Option<usize> {
     let i = usize::try_from(id).ok()?.checked_sub(1)?;
-    (i < LOGGED.len()).then_some(i)
+    (i < topics::COUNT).then_some(i)
 }
 
 pub fn server_info(name: &str, session_id: &str, metadata: &BTreeMap<String, String>) -> String {
@@ -39,17 +39,17 @@ pub fn server_info(name: &str, session_id: &str, metadata: &BTreeMap<String, Str
 
 /// Every logged topic, with the same ros2msg schema text and `cdr` encoding as the MCAP files.
 pub fn advertise() -> String {
-    let channels: Vec<Value> = LOGGED
+    let channels: Vec<Value> = TOPICS
         .iter()
         .enumerate()
-        .map(|(i, (topic, t))| {
+        .map(|(i, t)| {
             json!({
                 "id": channel_id(i),
-                "topic": topic,
-                "encoding": schema::MESSAGE_ENCODING,
-                "schemaName": t.name,
+                "topic": t.name,
+                "encoding": t.message_encoding,
+                "schemaName": t.schema_name(),
                 "schema": t.schema_text(),
-                "schemaEncoding": schema::ENCODING,
+                "schemaEncoding": t.schema_encoding,
             })
         })
         .collect();
@@ -131,14 +131,15 @@ pub fn parse_request(text: &str) -> Result<Request, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rtmaster_shared::cdr::schema::{index, topic};
+    use rtmaster_shared::cdr::schema::{self, topic};
+    use rtmaster_shared::topics::index;
 
     #[test]
     fn advertises_every_logged_topic_with_the_logs_schema() {
         let v: Value = serde_json::from_str(&advertise()).unwrap();
         assert_eq!(v["op"], "advertise");
         let ch = v["channels"].as_array().unwrap();
-        assert_eq!(ch.len(), LOGGED.len());
+        assert_eq!(ch.len(), topics::COUNT);
         let c = &ch[index::CONTROLLER_STATE];
         assert_eq!(c["topic"], topic::CONTROLLER_STATE);
         assert_eq!(c["encoding"], "cdr");

@@ -8,7 +8,7 @@
 //! QoS profiles are the empty string, as in the files' `offered_qos_profiles` channel metadata.
 
 use super::files;
-use rtmaster_shared::cdr::schema;
+use rtmaster_shared::topics::{self, TOPICS};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,11 +18,11 @@ pub const METADATA_FILE: &str = "metadata.yaml";
 /// rosbag2 metadata version written.
 pub const VERSION: u32 = 5;
 
-/// What one finished MCAP file holds: messages per logged topic (in [`schema::LOGGED`] order)
+/// What one finished MCAP file holds: messages per logged topic (in [`TOPICS`] order)
 /// and the span of their log times.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FileCounts {
-    pub per_topic: [u64; schema::LOGGED.len()],
+    pub per_topic: [u64; topics::COUNT],
     pub first_ns: u64,
     pub last_ns: u64,
 }
@@ -30,7 +30,7 @@ pub struct FileCounts {
 impl Default for FileCounts {
     fn default() -> Self {
         FileCounts {
-            per_topic: [0; schema::LOGGED.len()],
+            per_topic: [0; topics::COUNT],
             first_ns: u64::MAX,
             last_ns: 0,
         }
@@ -78,15 +78,11 @@ pub fn metadata_yaml(names: &[String], files: &[FileCounts]) -> String {
     let _ = writeln!(y, "  starting_time:\n    nanoseconds_since_epoch: {start}");
     let _ = writeln!(y, "  message_count: {}", total.messages());
     let _ = writeln!(y, "  topics_with_message_count:");
-    for ((topic, t), n) in schema::LOGGED.iter().zip(total.per_topic) {
+    for (t, n) in TOPICS.iter().zip(total.per_topic) {
         let _ = writeln!(y, "    - topic_metadata:");
-        let _ = writeln!(y, "        name: {topic}");
-        let _ = writeln!(y, "        type: {}", t.name);
-        let _ = writeln!(
-            y,
-            "        serialization_format: {}",
-            schema::MESSAGE_ENCODING
-        );
+        let _ = writeln!(y, "        name: {}", t.name);
+        let _ = writeln!(y, "        type: {}", t.schema_name());
+        let _ = writeln!(y, "        serialization_format: {}", t.message_encoding);
         let _ = writeln!(y, "        offered_qos_profiles: \"\"");
         let _ = writeln!(y, "      message_count: {n}");
     }

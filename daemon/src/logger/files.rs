@@ -8,6 +8,7 @@
 
 use std::fs::{File, OpenOptions};
 use std::io;
+use std::os::fd::AsRawFd;
 use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
@@ -15,6 +16,27 @@ use std::path::{Path, PathBuf};
 pub const FILE_MODE: u32 = 0o600;
 /// Mode of every folder we create for logs.
 pub const DIR_MODE: u32 = 0o700;
+
+fn flock(file: &File, op: i32) -> bool {
+    // SAFETY: flock on a descriptor we own; it only changes the lock state.
+    unsafe { libc::flock(file.as_raw_fd(), op) == 0 }
+}
+
+/// Takes an exclusive lock on `file` without waiting; `false` if another open file holds it.
+pub fn lock_exclusive(file: &File) -> bool {
+    flock(file, libc::LOCK_EX | libc::LOCK_NB)
+}
+
+/// The writer's side: waits for the lock (a salvager probing a just-created, empty file holds it
+/// for microseconds). `Err` where the file system has no locks (then a salvager elsewhere could
+/// take the file: the caller warns).
+pub fn lock_for_writing(file: &File) -> std::io::Result<()> {
+    if flock(file, libc::LOCK_EX) {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
 
 /// Creates `path`, which must not exist (not even as a dangling symlink), with exactly `mode`.
 pub fn create_new(path: &Path, mode: u32) -> io::Result<File> {
@@ -38,7 +60,7 @@ pub fn create_replacing_stale(tmp: &Path, mode: u32) -> Result<File, String> {
         Ok(f) => Ok(f),
         Err(x) if x.kind() == io::ErrorKind::AlreadyExists => {
             let stale = open_regular_nofollow(tmp).map_err(e)?;
-            if !super::salvage::lock_exclusive(&stale) {
+            if !lock_exclusive(&stale) {
                 return Err(format!(
                     "{}: another process is writing this file",
                     tmp.display()

@@ -32,7 +32,6 @@ mod events;
 pub mod files;
 mod joints;
 mod producer;
-pub mod salvage;
 pub mod selftest;
 mod sink;
 mod thread;
@@ -40,7 +39,6 @@ mod thread;
 pub use events::{al_state_name, kind_from_code, kind_name, render as event_text};
 pub use producer::LogProducer;
 pub use sink::write_options;
-pub use thread::controller_name;
 
 use producer::Queues;
 use rtmaster_shared::config::Config;

@@ -5,7 +5,7 @@ use super::RunInfo;
 use super::bag::FileCounts;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
-use rtmaster_shared::cdr::schema::{self, MessageType};
+use rtmaster_shared::topics::{self, TOPICS, Topic};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -68,8 +68,8 @@ pub struct McapFile {
     writer: Writer<CountingFile>,
     pub path: PathBuf,
     size: Arc<AtomicU64>,
-    /// Channel id of each topic of [`schema::LOGGED`], by its [`schema::index`].
-    channel_ids: [u16; schema::LOGGED.len()],
+    /// Channel id of each topic of [`TOPICS`], by its [`topics::index`].
+    channel_ids: [u16; topics::COUNT],
     /// Messages per topic and their time span, for the session's `metadata.yaml`.
     pub counts: FileCounts,
     /// Record time (ns since run start) of the first cycle written here, for time rotation.
@@ -165,7 +165,7 @@ impl McapFile {
         let path = path.to_path_buf();
         // Held while the file is open, released by the kernel if we die: how the next start
         // tells a crashed file from a live one (`salvage`). Taken before the first byte.
-        if let Err(e) = super::salvage::lock_for_writing(&file) {
+        if let Err(e) = super::files::lock_for_writing(&file) {
             eprintln!(
                 "rtmaster: warning: {}: no file lock ({e}): a salvage elsewhere could take this \
                  live file for a crashed one",
@@ -184,18 +184,22 @@ impl McapFile {
         let mut writer = write_options(zstd_level)
             .create(counting)
             .map_err(|e| err(&path, "start MCAP", e))?;
-        let mut channel = |t: &MessageType, name: &str| -> Result<u16, String> {
+        let mut channel = |t: &Topic| -> Result<u16, String> {
             let sid = writer
-                .add_schema(t.name, schema::ENCODING, t.schema_text().as_bytes())
+                .add_schema(
+                    t.schema_name(),
+                    t.schema_encoding,
+                    t.schema_text().as_bytes(),
+                )
                 .map_err(|e| err(&path, "add schema", e))?;
             let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
             writer
-                .add_channel(sid, name, schema::MESSAGE_ENCODING, &meta)
+                .add_channel(sid, t.name, t.message_encoding, &meta)
                 .map_err(|e| err(&path, "add channel", e))
         };
-        let mut channel_ids = [0; schema::LOGGED.len()];
-        for (id, (topic, t)) in channel_ids.iter_mut().zip(schema::LOGGED) {
-            *id = channel(t, topic)?;
+        let mut channel_ids = [0; topics::COUNT];
+        for (id, t) in channel_ids.iter_mut().zip(&TOPICS) {
+            *id = channel(t)?;
         }
         let mut metadata = info.metadata();
         metadata.insert("file_index".into(), file_index.to_string());
@@ -226,7 +230,7 @@ impl McapFile {
         })
     }
 
-    /// One message on topic `topic` (a [`schema::index`]).
+    /// One message on topic `topic` (a [`topics::index`]).
     pub fn write(
         &mut self,
         topic: usize,

@@ -14,10 +14,10 @@ use super::{LogSummary, RunInfo};
 use crate::live::{self, Feed, LiveServer};
 use mcap::records::Metadata;
 use rtmaster_shared::cdr::CdrWriter;
-use rtmaster_shared::cdr::encode::{self, DiagnosticStatus, LogEntry};
-use rtmaster_shared::cdr::schema::index;
+use rtmaster_shared::cdr::encode::{DiagnosticStatus, LogEntry};
 use rtmaster_shared::config::Config;
 use rtmaster_shared::record::{CycleRecord, EventRecord};
+use rtmaster_shared::topics::{CycleContext, Encoder, TOPICS};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +32,18 @@ use std::time::{Duration, Instant};
 pub const MAX_SLEEP: Duration = Duration::from_millis(500);
 /// Diagnostics period in record time.
 const DIAGNOSTICS_PERIOD_NS: u64 = 1_000_000_000;
+/// The diagnostics topic of the table and its encoder (the logger computes one set of statuses
+/// per period, so the table has one such topic).
+const DIAGNOSTICS_ENCODER: (usize, DiagnosticsEncoder) = {
+    let mut i = 0;
+    loop {
+        if let Encoder::Diagnostics(f) = TOPICS[i].encoder {
+            break (i, f);
+        }
+        i += 1;
+    }
+};
+type DiagnosticsEncoder = fn(&mut CdrWriter, u64, &[DiagnosticStatus<'_>]);
 /// Deadline-miss messages allowed per second before the rest are summarised.
 const DEADLINE_MISS_LIMIT: u32 = 10;
 
@@ -356,14 +368,15 @@ impl Logger {
         let seq = rec.cycle as u32;
         let file = self.file.as_mut().expect("open file");
         file.first_record_ns.get_or_insert(rec.scheduled_ns);
-        let k = Some(rec.cycle);
-        encode::joint_state(&mut self.cdr, stamp, &self.info.joint_names, rec);
-        self.emit(index::JOINT_STATES, seq, k, stamp)?;
-        let controller = controller_name(rec.controller);
-        encode::controller_state(&mut self.cdr, stamp, controller, rec);
-        self.emit(index::CONTROLLER_STATE, seq, k, stamp)?;
-        encode::cycle_timing(&mut self.cdr, stamp, rec);
-        self.emit(index::CYCLE_TIMING, seq, k, stamp)?;
+        for (i, t) in TOPICS.iter().enumerate() {
+            if let Encoder::Cycle(encode) = t.encoder {
+                let ctx = CycleContext {
+                    joint_names: &self.info.joint_names,
+                };
+                encode(&mut self.cdr, stamp, &ctx, rec);
+                self.emit(i, seq, Some(rec.cycle), stamp)?;
+            }
+        }
         self.summary.cycles_written += 1;
         self.health.on_cycle(rec);
         if rec.scheduled_ns >= self.next_diagnostics_ns {
@@ -449,21 +462,22 @@ impl Logger {
     fn write_log(&mut self, ev: &EventRecord) -> Result<(), String> {
         let text = events::render(ev, &self.info.joint_names);
         let stamp = self.stamp_ns(ev.scheduled_ns);
-        encode::log(
-            &mut self.cdr,
-            stamp,
-            &LogEntry {
-                level: ev.level as u8,
-                name: "rtmaster",
-                msg: &text,
-                file: "",
-                function: events::kind_name(ev.kind),
-                // Events have no source line; the cycle number is what a reader needs.
-                line: ev.cycle as u32,
-            },
-        );
+        let entry = LogEntry {
+            level: ev.level as u8,
+            name: "rtmaster",
+            msg: &text,
+            file: "",
+            function: events::kind_name(ev.kind),
+            // Events have no source line; the cycle number is what a reader needs.
+            line: ev.cycle as u32,
+        };
         let seq = self.summary.events_written as u32;
-        self.emit(index::ROSOUT, seq, None, stamp)?;
+        for (i, t) in TOPICS.iter().enumerate() {
+            if let Encoder::Event(encode) = t.encoder {
+                encode(&mut self.cdr, stamp, &entry);
+                self.emit(i, seq, None, stamp)?;
+            }
+        }
         self.summary.events_written += 1;
         Ok(())
     }
@@ -560,16 +574,14 @@ impl Logger {
                 values,
             });
         }
-        encode::diagnostic_array(&mut self.cdr, stamp, &statuses);
+        // The statuses borrow the logger's own buffers: encode, then emit once they are gone.
+        let (topic, encode) = DIAGNOSTICS_ENCODER;
+        encode(&mut self.cdr, stamp, &statuses);
+        drop(statuses);
         self.health.next_window();
         let seq = (rec.scheduled_ns / DIAGNOSTICS_PERIOD_NS) as u32;
-        self.emit(index::DIAGNOSTICS, seq, None, stamp)
+        self.emit(topic, seq, None, stamp)
     }
-}
-
-/// The controller's name in the log, from the record's code.
-pub fn controller_name(code: u8) -> &'static str {
-    rtmaster_shared::config::ControllerKind::from_code(code).map_or("unknown", |k| k.as_str())
 }
 
 /// Space available to unprivileged writers on the file system holding `dir`, KiB.

@@ -1,6 +1,103 @@
 //! Decoders of every logged message into owned structs, mirroring [`super::encode`].
 
 use super::reader::{CdrError, CdrReader};
+use std::fmt::Display;
+
+/// One decoded message of any logged topic (what [`crate::topics::Topic::decode`] returns).
+#[derive(Debug, Clone)]
+pub enum Msg {
+    JointState(JointStateMsg),
+    /// Boxed: five times the size of the others.
+    ControllerState(Box<ControllerStateMsg>),
+    CycleTiming(CycleTimingMsg),
+    Rosout(LogMsg),
+    Diagnostics(DiagnosticArrayMsg),
+}
+
+/// Where [`Msg::columns`] puts a message's fields: one named cell at a time.
+pub trait Columns {
+    fn cell(&mut self, name: &str, value: &dyn Display);
+    /// Element `i` of array field `name` (a CSV column `name[i]`).
+    fn element(&mut self, name: &str, i: usize, value: &dyn Display);
+}
+
+fn array<T: Display>(c: &mut impl Columns, name: &str, values: &[T]) {
+    for (i, v) in values.iter().enumerate() {
+        c.element(name, i, v);
+    }
+}
+
+impl Msg {
+    /// The header stamp (the `Log` message's own stamp), ns since the epoch.
+    pub fn stamp_ns(&self) -> u64 {
+        match self {
+            Msg::JointState(m) => m.stamp_ns,
+            Msg::ControllerState(m) => m.stamp_ns,
+            Msg::CycleTiming(m) => m.stamp_ns,
+            Msg::Rosout(m) => m.stamp_ns,
+            Msg::Diagnostics(m) => m.stamp_ns,
+        }
+    }
+
+    /// Every field in schema order, arrays element by element, the header as `stamp_ns` (the
+    /// rows of `inspect --csv --topic T`). Diagnostics: `status[i].level`, `.name`, `.message`
+    /// and each key/value as `status[i].<key>`.
+    pub fn columns(&self, c: &mut impl Columns) {
+        c.cell("stamp_ns", &self.stamp_ns());
+        match self {
+            Msg::JointState(m) => {
+                array(c, "name", &m.name);
+                array(c, "position", &m.position);
+                array(c, "velocity", &m.velocity);
+                array(c, "effort", &m.effort);
+            }
+            Msg::ControllerState(m) => {
+                c.cell("cycle", &m.cycle);
+                c.cell("time_s", &m.time_s);
+                c.cell("controller", &m.controller);
+                for (name, v) in m.float_fields() {
+                    array(c, name, v);
+                }
+                array(c, "position_counts", &m.position_counts);
+                array(c, "statusword", &m.statusword);
+                array(c, "al_status_code", &m.al_status_code);
+                array(c, "al_state", &m.al_state);
+                array(c, "reply_ok", &m.reply_ok);
+                array(c, "consecutive_misses", &m.consecutive_misses);
+            }
+            Msg::CycleTiming(m) => {
+                c.cell("cycle", &m.cycle);
+                c.cell("time_s", &m.time_s);
+                c.cell("wake_latency_us", &m.wake_latency_us);
+                c.cell("compute_us", &m.compute_us);
+                c.cell("round_trip_us", &m.round_trip_us);
+                c.cell("wkc_answered", &m.wkc_answered);
+                c.cell("wkc_expected", &m.wkc_expected);
+                c.cell("wkc_verdict", &m.wkc_verdict);
+                c.cell("missed_deadlines_total", &m.missed_deadlines_total);
+                c.cell("log_drops_total", &m.log_drops_total);
+            }
+            Msg::Rosout(m) => {
+                c.cell("level", &m.level);
+                c.cell("name", &m.name);
+                c.cell("msg", &m.msg);
+                c.cell("file", &m.file);
+                c.cell("function", &m.function);
+                c.cell("line", &m.line);
+            }
+            Msg::Diagnostics(m) => {
+                for (i, s) in m.status.iter().enumerate() {
+                    c.cell(&format!("status[{i}].level"), &s.level);
+                    c.cell(&format!("status[{i}].name"), &s.name);
+                    c.cell(&format!("status[{i}].message"), &s.message);
+                    for (k, v) in &s.values {
+                        c.cell(&format!("status[{i}].{k}"), v);
+                    }
+                }
+            }
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct JointStateMsg {

@@ -31,6 +31,11 @@ pub fn joint_state<S: AsRef<str>>(
     w.seq_f64(joints.len(), |i| joints[i].torque_actual_nm);
 }
 
+/// The controller's name in the log, from the record's code (`ControllerKind::code()`).
+pub fn controller_name(code: u8) -> &'static str {
+    crate::config::ControllerKind::from_code(code).map_or("unknown", |k| k.as_str())
+}
+
 /// `rtmaster_msgs/msg/ControllerState`.
 pub fn controller_state(w: &mut CdrWriter, stamp_ns: u64, controller: &str, rec: &CycleRecord) {
     let j = rec.joints();

@@ -76,32 +76,11 @@ pub const LOG: MessageType = MessageType {
     nested: &[("builtin_interfaces/Time", TIME_MSG)],
 };
 
-/// Topic names, one place for the logger, inspect and the tests.
+/// Topic names; the table of what each carries is [`crate::topics::TOPICS`].
 pub mod topic {
     pub const JOINT_STATES: &str = "/joint_states";
     pub const CONTROLLER_STATE: &str = "/rtmaster/controller_state";
     pub const CYCLE_TIMING: &str = "/rtmaster/cycle_timing";
     pub const DIAGNOSTICS: &str = "/diagnostics";
     pub const ROSOUT: &str = "/rosout";
-    /// The topics that carry exactly one message per logged cycle.
-    pub const PER_CYCLE: [&str; 3] = [JOINT_STATES, CONTROLLER_STATE, CYCLE_TIMING];
-}
-
-/// Every logged topic with its type, in the order of [`index`]: the MCAP files declare these
-/// channels, the live view advertises them and `metadata.yaml` lists them (one list for all).
-pub const LOGGED: [(&str, &MessageType); 5] = [
-    (topic::JOINT_STATES, &JOINT_STATE),
-    (topic::CONTROLLER_STATE, &CONTROLLER_STATE),
-    (topic::CYCLE_TIMING, &CYCLE_TIMING),
-    (topic::DIAGNOSTICS, &DIAGNOSTIC_ARRAY),
-    (topic::ROSOUT, &LOG),
-];
-
-/// Position of each topic in [`LOGGED`].
-pub mod index {
-    pub const JOINT_STATES: usize = 0;
-    pub const CONTROLLER_STATE: usize = 1;
-    pub const CYCLE_TIMING: usize = 2;
-    pub const DIAGNOSTICS: usize = 3;
-    pub const ROSOUT: usize = 4;
 }

@@ -2,7 +2,7 @@
 //! opens in the indexed readers (Foxglove, rosbag2, Python `make_reader`) without anyone having
 //! to remember `rtmaster recover`.
 //!
-//! A live writer holds an exclusive `flock` on its open file ([`lock_exclusive`], taken before
+//! A live writer holds an exclusive `flock` on its open file ([`files::lock_for_writing`], taken before
 //! its first byte); the kernel drops it when the process dies, however it dies. So a file of
 //! ours without footer whose lock can be taken was cut by a crash. "Ours" is strict: named
 //! `<session>/<session>_<N>.mcap` and written by the `rtmaster` library (MCAP header), so a
@@ -18,11 +18,14 @@
 //! (chunk buffers mapped and unmapped) then cannot send TLB-shootdown interrupts to the RT core.
 //! That process only supervises: the work runs in a second child (`--worker`) with an
 //! address-space limit, killed at a time limit, because the log it reads may be damaged or
-//! crafted (the reader bounds every allocation anyway: `crate::inspect::records`).
+//! crafted (the reader bounds every allocation anyway: [`super::records`]).
+//!
+//! Here, with `recover`, and not in the logger: the logger only writes (and locks) files, so it
+//! never imports the readers.
 
-use super::files;
-use crate::inspect::records::Limits;
-use crate::inspect::recover::recover_into;
+use super::records::Limits;
+use super::recover::recover_into;
+use crate::logger::files::{self, lock_exclusive};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::os::fd::AsRawFd;
@@ -33,27 +36,6 @@ use std::path::{Path, PathBuf};
 const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// The `library` field of every file rtmaster writes starts with this.
 const LIBRARY_PREFIX: &[u8] = b"rtmaster";
-
-fn flock(file: &File, op: i32) -> bool {
-    // SAFETY: flock on a descriptor we own; it only changes the lock state.
-    unsafe { libc::flock(file.as_raw_fd(), op) == 0 }
-}
-
-/// Takes an exclusive lock on `file` without waiting; `false` if another open file holds it.
-pub fn lock_exclusive(file: &File) -> bool {
-    flock(file, libc::LOCK_EX | libc::LOCK_NB)
-}
-
-/// The writer's side: waits for the lock (a salvager probing a just-created, empty file holds it
-/// for microseconds). `Err` where the file system has no locks (then a salvager elsewhere could
-/// take the file: the caller warns).
-pub fn lock_for_writing(file: &File) -> std::io::Result<()> {
-    if flock(file, libc::LOCK_EX) {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error())
-    }
-}
 
 /// One crashed file, finished.
 #[derive(Debug, Clone, PartialEq)]
