@@ -475,6 +475,10 @@ impl EthercatWire {
             seg_args.push("--lockstep".into());
         } else {
             seg_args.extend(["--pdi-wait-us".into(), "0".into()]);
+            // Beside the master rather than with the six joints: the segment answers while the
+            // master waits for it (measured: LRW round trip p50 25 µs instead of 56, and far fewer
+            // input reads past their deadline; docs/ethercat.md, "Figures").
+            seg_args.extend(["--cpu".into(), cfg.realtime.master_cpu.to_string()]);
         }
         let mut segment = SegmentProc::spawn(&seg_args)?;
         let t0 = Instant::now();

@@ -395,7 +395,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
     /// arrive with that very frame); the answer to frame k is in the ESC by t_{k+1}, and this read
     /// hands it to cycle k+1's controller, labelled by its echo, instead of one period later
     /// (docs/ethercat.md, "Timing"). While some drive's answer to the last frame is not in yet,
-    /// the read is repeated, at most [`REFRESH_READS`] times within a third of the period; a drive
+    /// the read is repeated, at most [`REFRESH_READS`] times within 3/5 of the period; a drive
     /// still behind then keeps its older answer, labelled as such (the loop counts it late).
     fn refresh_inputs(&mut self) {
         let Some(last_sent) = (self.stats.exchanges > 0).then_some(self.frames[0].header.cycle)
@@ -403,7 +403,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             return;
         };
         let t_start = monotonic_ns();
-        let deadline = t_start + self.period_ns / 3;
+        let deadline = t_start + self.period_ns * 3 / 5;
         let len = self.n * INPUT_LEN;
         let mut inputs = [0u8; MAX_JOINTS * INPUT_LEN];
         for _ in 0..REFRESH_READS {

@@ -61,6 +61,10 @@ pub struct SegmentArgs {
     /// the fly with each joint's newest answer, as a real ESC).
     #[arg(long, default_value_t = 400)]
     pub pdi_wait_us: u64,
+    /// Pin the segment to this CPU instead of `realtime.emulator_cpu` (`launch --transport
+    /// ethercat` puts it beside the master: docs/ethercat.md, "Figures").
+    #[arg(long, value_name = "CPU", hide = true)]
+    pub cpu: Option<usize>,
     /// Fault injection `JOINT_INDEX:FRAME:COUNT`: that joint's ESC passes COUNT process-data
     /// frames from FRAME on untouched (an ESC that stopped answering).
     #[arg(long, value_name = "JOINT:FRAME:COUNT", hide = true)]
@@ -319,8 +323,11 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
     }
     rtmaster_shared::rt::signals::install_signal_handlers();
-    let report =
-        rtmaster_shared::rt::apply(&rtmaster_shared::rt::RtRequest::emulator(&cfg.realtime));
+    let mut request = rtmaster_shared::rt::RtRequest::emulator(&cfg.realtime);
+    if let Some(cpu) = args.cpu {
+        request.cpu = Some(cpu);
+    }
+    let report = rtmaster_shared::rt::apply(&request);
     for w in &report.warnings {
         eprintln!("esc-segment: warning: real-time setting refused, carrying on: {w}");
     }
