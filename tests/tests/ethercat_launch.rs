@@ -153,9 +153,12 @@ fn launch_over_ethercat_deletes_stale_namespaces_and_cleans_up_after_a_failure()
     for ns in [&stale, &in_use] {
         run_ok(Command::new("ip").args(["netns", "add", ns]));
     }
+    // Built before the sleeper starts (the first test to ask may build the binaries), and the
+    // sleeper outlives any launch: it is killed below.
+    let _ = rtmaster_bin();
     let mut sleeper = Proc::spawn(
         "sleeper",
-        Command::new("ip").args(["netns", "exec", &in_use, "sleep", "60"]),
+        Command::new("ip").args(["netns", "exec", &in_use, "sleep", "600"]),
     );
     let inside = || {
         Command::new("ip")
