@@ -228,6 +228,10 @@ fn launch_over_ethercat_without_the_rights_says_what_to_run() {
     let dir = temp_dir("ecat_launch_norights");
     let prefix = unique_prefix("en");
     let plain = launch(&prefix, &dir, &["--duration", "0.1"]);
+    if is_root() && Command::new("setpriv").arg("--version").output().is_err() {
+        eprintln!("skipped: root without setpriv (util-linux) cannot drop the capabilities");
+        return;
+    }
     let out = if is_root() {
         // Root without those three in its bounding set has none of them after exec.
         Command::new("setpriv")
