@@ -1,10 +1,11 @@
-//! The emulator's ports and its loop: sleep on the frame event, answer, repeat.
+//! The emulator's ports and its loop: sleep on the leg's doorbell, answer, repeat.
 
 use crate::joint::Joint;
+use crate::wake::{FrameWait, WakeMode};
 use crate::{JointSpec, SlowReply};
-use iceoryx2::prelude::*;
+use rtmaster_shared::bus::doorbell::{Doorbell, Rung};
 use rtmaster_shared::bus::services::{self, Role};
-use rtmaster_shared::bus::wait::{self, FdWait};
+use rtmaster_shared::bus::wait;
 use rtmaster_shared::bus::{Identity, LegFrame, MailboxResponse, ServiceNames, mailbox_abort};
 use rtmaster_shared::config::Config;
 use rtmaster_shared::rt::signals;
@@ -60,8 +61,8 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
     let frame_svc = wait_for("the leg frame service", || {
         services::leg_frame(&node, &names.leg_frame(leg), Role::User)
     })?;
-    let frame_ev = wait_for("the frame event", || {
-        services::wake_event(&node, &names.leg_frame_event(leg), Role::User)
+    let mut bell = wait_for("the frame doorbell", || {
+        Doorbell::open(&cfg.bus.service_prefix)
     })?;
     let reply_svc = wait_for("the reply service", || {
         services::joint_reply(&node, &names.joint_reply(&spec.name), Role::User)
@@ -80,10 +81,6 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
         .subscriber_builder()
         .create()
         .map_err(|x| e("frame subscriber", &x))?;
-    let frame_listener = frame_ev
-        .listener_builder()
-        .create()
-        .map_err(|x| e("frame listener", &x))?;
     let replies = reply_svc
         .publisher_builder()
         .create()
@@ -108,23 +105,35 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
         instance_id: spec.instance_id,
         ..Identity::expected(cfg, &spec.name).ok_or("joint not in configuration")?
     };
-    // SAFETY: the descriptor is only polled, never closed; the listener outlives every use.
-    let fd = unsafe { frame_listener.file_descriptor().native_handle() };
 
     let mut joint = Joint::new(cfg, spec);
+    let mut waiter = FrameWait::from_env()?;
     eprintln!(
-        "joint-emulator {}: ready (leg {leg}, slot {}, bus index {})",
-        spec.name, spec.in_leg, spec.bus_index
+        "joint-emulator {}: ready (leg {leg}, slot {}, bus index {}, wakes {})",
+        spec.name,
+        spec.in_leg,
+        spec.bus_index,
+        match waiter.mode() {
+            WakeMode::Sync => "at each frame's sync instant, doorbell after a stall",
+            WakeMode::Doorbell => "by the doorbell",
+        }
     );
+    // The ring count read before each look at the frames: a frame published after the look rings
+    // past it, so the wait below returns at once instead of sleeping through it.
+    let mut seen = bell.seq(spec.leg);
     while !signals::stop_requested() {
         let now = wait::monotonic_ns();
         let timeout = joint
             .drive
             .watchdog_remaining_ns(now)
             .map_or(IDLE_WAIT_NS, |r| r.clamp(1, IDLE_WAIT_NS));
-        if wait::wait_readable(fd, timeout) == FdWait::Ready {
-            let _ = frame_listener.try_wait(|_| {});
+        if waiter.wait(&bell, spec.leg, seen, timeout) == Rung::TimedOut && !bell.is_current() {
+            // The master that made the page is gone; a new one rings another (it may not exist yet).
+            if let Ok(b) = Doorbell::open(&cfg.bus.service_prefix) {
+                bell = b;
+            }
         }
+        seen = bell.seq(spec.leg);
         let mut newest: Option<LegFrame> = None;
         while let Ok(Some(s)) = frames.receive() {
             let f = *s.payload();
@@ -161,6 +170,7 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
         }
         if let Some(f) = newest {
             let arrived = wait::monotonic_ns();
+            waiter.answered(&f.header);
             while let Ok(Some(p)) = phys_sub.receive() {
                 joint.mate_state(p.payload());
             }
@@ -181,7 +191,11 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
                 }
                 reply.reply_tx_ns = wait::monotonic_ns();
                 let _ = replies.send_copy(reply);
-                if f.header.clock == rtmaster_shared::bus::ClockMode::Lockstep as u8 {
+                // Lockstep: the master waits for every reply; it needs the event only if it is not
+                // polling its subscribers (docs/design.md, "Lockstep speed").
+                if f.header.clock == rtmaster_shared::bus::ClockMode::Lockstep as u8
+                    && bell.reply_needs_event()
+                {
                     let _ = reply_notifier.notify();
                 }
             }
@@ -213,6 +227,13 @@ pub fn serve(cfg: &Config, spec: &JointSpec, inject: Injections) -> Result<(), S
             let _ = req.send_copy(resp);
         }
     }
-    eprintln!("joint-emulator {}: stopping", spec.name);
+    eprintln!(
+        "joint-emulator {}: stopping (frames found polling after the own timer: {}, woken by the \
+         doorbell: {}, polling {:.1} µs per frame found)",
+        spec.name,
+        waiter.counts.polled,
+        waiter.counts.rung,
+        waiter.counts.polled_ns as f64 * 1e-3 / waiter.counts.polled.max(1) as f64
+    );
     Ok(())
 }

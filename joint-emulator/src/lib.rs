@@ -5,7 +5,7 @@
 //! the README's first command needs no second binary; the standalone `joint-emulator` stays for
 //! `rtmaster run` set-ups, systemd units and the system tests. See docs/design.md.
 //!
-//! It sleeps until the master's frame wakes it (event listener, `ppoll` bounded by the watchdog),
+//! It sleeps until the master rings its leg's doorbell (a futex wait bounded by the watchdog),
 //! takes the newest frame of its leg, runs its drive's state machines, integrates its replica of the
 //! leg to the next sync instant and publishes its physics state and its reply. Nothing else runs
 //! on the cyclic path; the mailbox is only answered between frames.
@@ -16,6 +16,7 @@ pub mod drive;
 pub mod hold;
 mod joint;
 mod replica;
+mod wake;
 
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
 use std::path::PathBuf;

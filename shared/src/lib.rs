@@ -13,6 +13,6 @@ pub use rtmaster_rt as rt;
 /// The bus: what it carries (`rtmaster-protocol`) and the iceoryx2 transport that carries it
 /// (`rtmaster-iceoryx2`).
 pub mod bus {
-    pub use rtmaster_iceoryx2::{ServiceNames, services, shm_access, wait};
+    pub use rtmaster_iceoryx2::{ServiceNames, doorbell, services, shm_access, wait};
     pub use rtmaster_protocol::*;
 }

@@ -5,6 +5,7 @@
 //! never applied: the next good frame's reply shows that frame's torque and an unchanged state.
 //! A second test floods a running daemon's bus with another publisher's frames.
 
+use rtmaster_shared::bus::doorbell::Doorbell;
 use rtmaster_shared::bus::services::{self, Role};
 use rtmaster_shared::bus::{
     AL_ACK_FLAG, AlState, Cia402State, ClockMode, FrameHeader, JointReply, LegFrame,
@@ -36,13 +37,12 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
     let (leg, joint) = ("right", "r_hip_pitch");
     let node = services::node(&format!("{prefix}-fake-master")).unwrap();
     let frames = services::leg_frame(&node, &names.leg_frame(leg), Role::Owner).unwrap();
-    let frame_ev = services::wake_event(&node, &names.leg_frame_event(leg), Role::Owner).unwrap();
+    let bell = Doorbell::create(&prefix).unwrap();
     let _phys = services::leg_physics(&node, &names.leg_physics(leg), Role::Owner).unwrap();
     let replies = services::joint_reply(&node, &names.joint_reply(joint), Role::Owner).unwrap();
     let _reply_ev = services::wake_event(&node, &names.reply_event(), Role::Owner).unwrap();
     let _mbox = services::mailbox(&node, &names.joint_mailbox(joint), Role::Owner).unwrap();
     let publisher = frames.publisher_builder().create().unwrap();
-    let notifier = frame_ev.notifier_builder().create().unwrap();
     let sub = replies.subscriber_builder().create().unwrap();
     let mut emu = spawn_emulator_watched(joint, &prefix, None);
     poll(Duration::from_secs(10), || emu.line_with("ready"))
@@ -83,7 +83,7 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
     };
     let send = |f: &LegFrame| {
         publisher.send_copy(*f).unwrap();
-        notifier.notify().unwrap();
+        bell.ring(0);
     };
     // Wait for the reply to a good frame (re-sending the wake-up until it comes).
     let wait_reply = |f: &LegFrame| -> JointReply {
@@ -104,7 +104,7 @@ fn bad_frames_are_rejected_counted_and_never_applied() {
                 emu.stderr_text()
             );
             if last_notify.elapsed() > Duration::from_millis(5) {
-                notifier.notify().unwrap();
+                bell.ring(0);
                 last_notify = Instant::now();
             }
             std::thread::sleep(Duration::from_micros(200));
@@ -332,12 +332,11 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
     let before = wkc_counts(&status_table(&prefix).unwrap()).unwrap();
     let node = services::node(&format!("{prefix}-intruder")).unwrap();
     let frames = services::leg_frame(&node, &names.leg_frame("right"), Role::User).unwrap();
-    let ev = services::wake_event(&node, &names.leg_frame_event("right"), Role::User).unwrap();
+    let bell = Doorbell::open(&prefix).unwrap();
     let publisher = frames
         .publisher_builder()
         .create()
         .expect("a second publisher is admitted (max 3)");
-    let notifier = ev.notifier_builder().create().unwrap();
     let start = Instant::now();
     let mut sent = 0u64;
     let mut k = 1u64 << 40;
@@ -360,7 +359,7 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
             joints: [slot; 3],
         };
         let _ = publisher.send_copy(f);
-        let _ = notifier.notify();
+        bell.ring(0);
         sent += 1;
         k += 1;
         std::thread::sleep(Duration::from_micros(700));

@@ -1,25 +1,27 @@
-//! The RT thread's iceoryx2 ports. Created on the RT thread itself (ipc ports are !Send), all
-//! before the first cycle; the publishers' connections are established before the loop too.
+//! The RT thread's iceoryx2 ports and the frame doorbell. Created on the RT thread itself (ipc
+//! ports are !Send), all before the first cycle; the publishers' connections are established
+//! before the loop too.
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use rtmaster_shared::bus::doorbell::Doorbell;
 use rtmaster_shared::bus::services::{self, Event, Pubsub, Role};
 use rtmaster_shared::bus::{JointReply, LegFrame, PhysicsState, ServiceNames};
 use rtmaster_shared::config::Config;
 
 pub struct Ports {
     pub frame_pubs: Vec<Publisher<ipc::Service, LegFrame, ()>>,
-    pub frame_notifiers: Vec<Notifier<ipc::Service>>,
+    /// Wakes a leg's joints after its frame: one futex word per leg, a system call only when a
+    /// joint sleeps (iceoryx2's event sent one datagram per joint; docs/performance.md).
+    pub doorbell: Doorbell,
     pub reply_subs: Vec<Subscriber<ipc::Service, JointReply, ()>>,
     pub reply_listener: Listener<ipc::Service>,
     pub reply_fd: i32,
     // The services live as long as these factories (the physics one only for the joints).
     _frames: Vec<Pubsub<LegFrame>>,
-    _frame_events: Vec<Event>,
     _replies: Vec<Pubsub<JointReply>>,
     _reply_event: Event,
     _physics: Vec<Pubsub<PhysicsState>>,
@@ -34,14 +36,12 @@ impl Ports {
     pub fn create(cfg: &Config) -> Result<Ports, String> {
         let names = ServiceNames::from_config(cfg);
         let node = services::node(&names.master_node())?;
+        let doorbell = Doorbell::create(&cfg.bus.service_prefix)?;
         let mut frames = Vec::new();
-        let mut frame_events = Vec::new();
         let mut physics = Vec::new();
         let mut frame_pubs = Vec::new();
-        let mut frame_notifiers = Vec::new();
         for leg in &cfg.legs {
             let f = services::leg_frame(&node, &names.leg_frame(&leg.name), Role::Owner)?;
-            let e = services::wake_event(&node, &names.leg_frame_event(&leg.name), Role::Owner)?;
             physics.push(services::leg_physics(
                 &node,
                 &names.leg_physics(&leg.name),
@@ -52,13 +52,7 @@ impl Ports {
                     .create()
                     .map_err(|x| err("frame publisher", &x))?,
             );
-            frame_notifiers.push(
-                e.notifier_builder()
-                    .create()
-                    .map_err(|x| err("frame notifier", &x))?,
-            );
             frames.push(f);
-            frame_events.push(e);
         }
         let mut replies = Vec::new();
         let mut reply_subs = Vec::new();
@@ -80,12 +74,11 @@ impl Ports {
         let reply_fd = unsafe { reply_listener.file_descriptor().native_handle() };
         Ok(Ports {
             frame_pubs,
-            frame_notifiers,
+            doorbell,
             reply_subs,
             reply_listener,
             reply_fd,
             _frames: frames,
-            _frame_events: frame_events,
             _replies: replies,
             _reply_event: reply_event,
             _physics: physics,
@@ -106,7 +99,7 @@ impl Ports {
             Ok(s) => s.write_payload(*frame).send().is_ok(),
             Err(_) => false,
         };
-        let _ = self.frame_notifiers[leg].notify();
+        self.doorbell.ring(leg);
         sent
     }
 }

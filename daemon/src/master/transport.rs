@@ -10,7 +10,7 @@
 
 use super::ports::Ports;
 use rtmaster_shared::bus::wait;
-use rtmaster_shared::bus::{JointReply, LegFrame};
+use rtmaster_shared::bus::{ClockMode, JointReply, LegFrame};
 
 /// Lockstep only: how long the master polls for replies before it sleeps on the reply event.
 const LOCKSTEP_SPIN_NS: u64 = 300_000;
@@ -43,9 +43,12 @@ impl Transport for Ports {
 
     /// Polls the reply subscribers for up to [`LOCKSTEP_SPIN_NS`] before it sleeps on the reply
     /// event: a master asleep in `ppoll` turns every joint's notification into a cross-CPU wake-up,
-    /// which `perf` showed as most of lockstep's cost (docs/design.md, "Lockstep speed"). The
-    /// notifications are drained either way, so the event's socket never fills.
+    /// which `perf` showed as most of lockstep's cost (docs/design.md, "Lockstep speed"). While it
+    /// polls, the doorbell page says so and the joints send no notification at all; before it
+    /// sleeps it says it no longer polls and looks once more (a reply published in between was
+    /// not notified). The notifications are drained either way, so the event's socket never fills.
     fn wait_for_replies(&mut self, timeout_ns: u64) {
+        self.doorbell.replies_polled();
         let start = wait::monotonic_ns();
         let spin_until = start + timeout_ns.min(LOCKSTEP_SPIN_NS);
         loop {
@@ -58,6 +61,14 @@ impl Transport for Ports {
             }
             let now = wait::monotonic_ns();
             if now >= spin_until {
+                self.doorbell.replies_unpolled();
+                if self
+                    .reply_subs
+                    .iter()
+                    .any(|s| s.has_samples().unwrap_or(false))
+                {
+                    break;
+                }
                 let left = (start + timeout_ns).saturating_sub(now);
                 let _ = wait::wait_readable(self.reply_fd, left);
                 break;
@@ -67,7 +78,13 @@ impl Transport for Ports {
         let _ = self.reply_listener.try_wait(|_| {});
     }
 
+    /// In lockstep the master polls for the replies right after its frames
+    /// ([`Transport::wait_for_replies`]): said before the frame goes out, so that no joint
+    /// notifies a master that is not asleep.
     fn send(&mut self, leg: usize, frame: &LegFrame) -> bool {
+        if frame.header.clock == ClockMode::Lockstep as u8 {
+            self.doorbell.replies_polled();
+        }
         self.send_frame(leg, frame)
     }
 

@@ -21,10 +21,6 @@ impl ServiceNames {
     pub fn leg_frame(&self, leg: &str) -> String {
         format!("{}/leg/{leg}/frame", self.prefix)
     }
-    /// Woken after a leg frame was published.
-    pub fn leg_frame_event(&self, leg: &str) -> String {
-        format!("{}/leg/{leg}/frame_event", self.prefix)
-    }
     /// Joint-to-joint physics exchange of one leg (the master never reads it).
     pub fn leg_physics(&self, leg: &str) -> String {
         format!("{}/leg/{leg}/physics", self.prefix)
@@ -63,7 +59,6 @@ mod tests {
         let n = ServiceNames::new("t1");
         let all = [
             n.leg_frame("right"),
-            n.leg_frame_event("right"),
             n.leg_physics("right"),
             n.joint_reply("r_hip_pitch"),
             n.reply_event(),

@@ -1,0 +1,84 @@
+#!/usr/bin/env python3
+"""The working counter of one realtime session, start-up counted apart (issue 14.4).
+
+  bench/wkc.py SESSION [RTMASTER]     default RTMASTER: target/release/rtmaster
+
+`rtmaster inspect --json` counts every logged cycle, including the start-up cycles before every
+joint's emulator is running (`launch` starts them after the bus exists, while the loop already
+runs): those are ZERO or INCOMPLETE by construction. This script reads the session's
+/rtmaster/cycle_timing topic (`rtmaster inspect SESSION --csv FILE --topic /rtmaster/cycle_timing`)
+and splits it at the first COMPLETE cycle:
+
+- start-up: the cycles before every joint had answered one frame together (reported, not hidden);
+- steady state: every cycle from there to the end, shutdown included.
+
+Each steady-state miss (INCOMPLETE or ZERO) is classed by what the master itself saw around it:
+`stall` if a wake-up of the RT thread within 2 cycles before it was at least half a period late
+(the RT CPU stalled: the reply to the frame before could not be judged in time, or the frame went
+out late), `other` if not. The master's wake-up lateness is the same measurement cyclictest makes
+(true lateness, issue 14.1). Prints one JSON object.
+"""
+
+import csv
+import json
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+ZERO, INCOMPLETE, COMPLETE = 0, 1, 2
+
+
+def main():
+    if len(sys.argv) < 2:
+        sys.exit(__doc__)
+    session = sys.argv[1]
+    here = pathlib.Path(__file__).resolve().parent
+    rtmaster = sys.argv[2] if len(sys.argv) > 2 else str(here.parent / "target/release/rtmaster")
+    with tempfile.TemporaryDirectory() as d:
+        out = pathlib.Path(d) / "timing.csv"
+        subprocess.run([rtmaster, "inspect", session, "--csv", str(out), "--topic",
+                        "/rtmaster/cycle_timing"], check=True, capture_output=True)
+        rows = list(csv.DictReader(out.open()))
+    rows.sort(key=lambda r: int(r["cycle"]))
+    period_us = None
+    cycles = [int(r["cycle"]) for r in rows]
+    if len(cycles) > 1:
+        stamps = [int(r["stamp_ns"]) for r in rows[:50]]
+        steps = [(b - a) / (cb - ca) for a, b, ca, cb in zip(stamps, stamps[1:], cycles, cycles[1:])
+                 if cb > ca]
+        period_us = sorted(steps)[len(steps) // 2] / 1000 if steps else None
+    verdicts = [int(r["wkc_verdict"]) for r in rows]
+    wake = [float(r["wake_latency_us"]) for r in rows]
+    first = next((i for i, v in enumerate(verdicts) if v == COMPLETE), len(rows))
+    startup = verdicts[:first]
+    steady = verdicts[first:]
+    misses = {"stall": 0, "other": 0}
+    other_cycles = []
+    for i in range(first, len(rows)):
+        if verdicts[i] == COMPLETE:
+            continue
+        lo = max(first, i - 2)
+        stalled = period_us is not None and any(w >= period_us / 2 for w in wake[lo:i + 1])
+        misses["stall" if stalled else "other"] += 1
+        if not stalled and len(other_cycles) < 20:
+            other_cycles.append(cycles[i])
+    n = len(steady)
+    print(json.dumps({
+        "session": session,
+        "period_us": period_us,
+        "cycles": len(rows),
+        "startup": {"cycles": len(startup), "zero": startup.count(ZERO),
+                    "incomplete": startup.count(INCOMPLETE)},
+        "steady": {"cycles": n, "complete": steady.count(COMPLETE),
+                   "incomplete": steady.count(INCOMPLETE), "zero": steady.count(ZERO),
+                   "complete_pct": round(100 * steady.count(COMPLETE) / n, 3) if n else None,
+                   "misses_after_a_stall": misses["stall"], "misses_other": misses["other"],
+                   "other_cycles": other_cycles},
+        "all_cycles_complete_pct": round(100 * verdicts.count(COMPLETE) / len(rows), 3)
+        if rows else None,
+    }))
+
+
+if __name__ == "__main__":
+    main()
