@@ -328,3 +328,91 @@ fn tshark_decodes_the_wire_as_ethercat() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Realtime, segment on the fly (as `launch` runs it): Wireshark reads the input reads (`LRD`) the
+/// master sends at each cycle's start, each answered by every device's input FMMU, and no drive's
+/// echo 0x2002 ever names a cycle counter 0x2001 the master has not sent yet: the labels are
+/// never ahead of the truth, however late the joints answer.
+#[test]
+fn realtime_input_reads_echo_only_counters_already_sent() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    if Command::new("tshark").arg("-v").output().is_err() {
+        eprintln!("skipped: tshark not installed (.ci/run installs it)");
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("ecat_lrd");
+    let before = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $! > tshark.pid; \
+        for i in $(seq 200); do grep -q Capturing tshark.err && break; sleep 0.05; done";
+    let after = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
+    let r = wire_run(
+        &dir,
+        "realtime",
+        "0.5",
+        "--pdi-wait-us 0",
+        [before, "true", after],
+    );
+    assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
+    let o = Command::new("tshark")
+        .arg("-r")
+        .arg(dir.join("cap.pcapng"))
+        .args(["-Y", "ecat", "-T", "fields", "-E", "aggregator=;"])
+        .args([
+            "-e",
+            "eth.src",
+            "-e",
+            "ecat.cmd",
+            "-e",
+            "ecat.cnt",
+            "-e",
+            "ecat.data",
+        ])
+        .output()
+        .expect("tshark");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let n = joint_names().len();
+    let mut sent = std::collections::HashSet::new();
+    let (mut lrd_replies, mut echoes) = (0, 0);
+    for line in String::from_utf8_lossy(&o.stdout).lines() {
+        let f: Vec<&str> = line.split('\t').collect();
+        let (Some(cmds), Some(cnts), Some(data)) = (f.get(1), f.get(2), f.get(3)) else {
+            continue;
+        };
+        let first = |s: &str| s.split(';').next().unwrap_or("").to_string();
+        let cmd = first(cmds);
+        let hex = first(data).replace(':', "");
+        let bytes: Vec<u8> = (0..hex.len() / 2)
+            .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+            .collect();
+        let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]);
+        let from_master = f[0] == "10:10:10:10:10:10";
+        match (cmd.as_str(), from_master) {
+            // LRW from the master: the counters it sent (output bytes 7..9 of each drive).
+            ("12" | "0x0c", true) => {
+                for j in 0..n {
+                    sent.insert(u16_at(19 * n + 9 * j + 7));
+                }
+            }
+            // LRD answered: one input FMMU per device, and every echo already sent.
+            ("10" | "0x0a", false) => {
+                lrd_replies += 1;
+                assert_eq!(first(cnts), n.to_string(), "LRD working counter: {line}");
+                for j in 0..n {
+                    let echo = u16_at(19 * j + 17);
+                    assert!(
+                        echo == 0 || sent.contains(&echo),
+                        "drive {j} echoes counter {echo}, never sent"
+                    );
+                    echoes += usize::from(echo != 0);
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(lrd_replies >= 300, "{lrd_replies} LRD replies");
+    assert!(echoes >= 300 * n, "{echoes} echoes");
+    let _ = std::fs::remove_dir_all(&dir);
+}
