@@ -5,11 +5,14 @@
 #
 #   bench/cycle-ab.sh PAIRS DURATION_S CONFIG VARIANT...
 #
-# VARIANT is NAME=BINARY[,ENV=VALUE...], e.g.
-#   before=/tmp/rtm-before/rtmaster  doorbell=target/release/rtmaster,RTMASTER_JOINT_WAKE=doorbell
+# VARIANT is NAME=BINARY[+ENV=VALUE...], e.g.
+#   before=/tmp/rtm-before/rtmaster  doorbell=target/release/rtmaster+RTMASTER_JOINT_WAKE=doorbell
 # Every pair runs each variant once, in the order given. CONFIG is a configuration file (e.g.
 # bench/configs/six-joints-4khz.toml); its duration is replaced by DURATION_S. Needs root for
 # SCHED_FIFO. Results: one line per run on stdout (markdown), files under $AB_OUT (default /tmp/rtmaster-ab-<time>).
+# With SPIKE_US=N a cyclictest runs beside each launch on the emulators' CPU (priority 75, the
+# config's period) recording every wake-up more than N µs late; bench/wkc.py then counts a miss
+# right after such a stall as one.
 set -euo pipefail
 
 REPO=$(cd "$(dirname "$0")/.." && pwd)
@@ -21,28 +24,39 @@ mkdir -p "$OUT"
 cfg="$OUT/$(basename "$CONFIG")"
 sed -E "s/^duration_s = [0-9.]+/duration_s = $DURATION_S.0/" "$CONFIG" >"$cfg"
 
-echo "| run | variant | load avg | wake p50/p99/p99.9/max µs | compute p50/p99/p99.9/max µs | round trip p50/p99/p99.9/max µs | WKC all cycles | start-up cycles | steady COMPLETE (incomplete/zero; after a stall / other) | skipped | RT faults / allocs |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|"
+echo "| run | variant | load avg (others' emulators before/after) | wake p50/p99/p99.9/max µs | compute p50/p99/p99.9/max µs | round trip p50/p99/p99.9/max µs | WKC all cycles | start-up cycles | steady COMPLETE (incomplete/zero; after a stall / other) | skipped | CPU 0 spikes | RT faults / allocs |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
 for p in $(seq 1 "$PAIRS"); do
     for v in "$@"; do
         name=${v%%=*}
         rest=${v#*=}
-        bin=${rest%%,*}
+        bin=${rest%%+*}
         envs=()
         if [ "$rest" != "$bin" ]; then
-            IFS=',' read -r -a envs <<<"${rest#*,}"
+            IFS='+' read -r -a envs <<<"${rest#*+}"
         fi
         dir="$OUT/$name-p$p"
         mkdir -p "$dir"
         la=$(cut -d' ' -f1 /proc/loadavg)
+        # Other engineers' emulators on the machine (they share CPU 0 at the same priority).
+        others=$(pgrep -fc 'joint-emulator --joint' || true)
+        ctpid=""
+        if [ -n "${SPIKE_US:-}" ]; then
+            period_us=$(awk '/^period_ns/ {gsub("_","",$3); print int($3/1000); exit}' "$cfg")
+            cyclictest -m -a 0 -p 75 -i "$period_us" -D "$((DURATION_S + 8))" -q \
+                --spike="$SPIKE_US" --spike-nodes=10000 >"$dir/spikes.txt" 2>&1 &
+            ctpid=$!
+        fi
         (cd "$dir" && env "${envs[@]}" "$bin" launch --config "$cfg" --controller tdc >launch.out 2>launch.err) || {
             echo "| $p | $name | $la | launch failed: $(tail -1 "$dir/launch.err") |"
             continue
         }
+        others="$others/$(pgrep -fc 'joint-emulator --joint' || true)"
+        if [ -n "$ctpid" ]; then kill -INT "$ctpid" 2>/dev/null || true; wait "$ctpid" 2>/dev/null || true; fi
         session=$(find "$dir" -mindepth 2 -maxdepth 2 \( -type d -o -name '*.mcap' \) | sort | tail -1)
         "$bin" inspect "$session" --json >"$dir/inspect.json"
-        python3 "$REPO/bench/wkc.py" "$session" "$bin" >"$dir/wkc.json"
-        python3 - "$dir" "$p" "$name" "$la" <<'EOF'
+        python3 "$REPO/bench/wkc.py" "$session" "$bin" ${SPIKE_US:+"$dir/spikes.txt"} >"$dir/wkc.json"
+        python3 - "$dir" "$p" "$name" "$la ($others)" <<'EOF'
 import json, re, sys
 d, p, name, la = sys.argv[1:]
 i = json.load(open(f"{d}/inspect.json"))
@@ -57,7 +71,7 @@ s = w["steady"]
 print(f"| {p} | {name} | {la} | {q('wake_latency_us')} | {q('compute_us')} | {q('round_trip_us')} | "
       f"{w['all_cycles_complete_pct']} % | {w['startup']['cycles']} | {s['complete_pct']} % "
       f"({s['incomplete']}/{s['zero']}; {s['misses_after_a_stall']}/{s['misses_other']}) | "
-      f"{i.get('missed_deadlines_total')} | "
+      f"{i.get('missed_deadlines_total')} | {w.get('emulator_cpu_spikes')} | "
       f"{faults.group(1) if faults else '?'}+{faults.group(2) if faults else '?'} / {alloc.group(1) if alloc else '?'} |")
 EOF
     done

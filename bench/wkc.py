@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The working counter of one realtime session, start-up counted apart (issue 14.4).
 
-  bench/wkc.py SESSION [RTMASTER]     default RTMASTER: target/release/rtmaster
+  bench/wkc.py SESSION [RTMASTER [SPIKES]]    default RTMASTER: target/release/rtmaster
 
 `rtmaster inspect --json` counts every logged cycle, including the start-up cycles before every
 joint's emulator is running (`launch` starts them after the bus exists, while the loop already
@@ -16,12 +16,16 @@ Each steady-state miss (INCOMPLETE or ZERO) is classed by what the master itself
 `stall` if a wake-up of the RT thread within 2 cycles before it was at least half a period late
 (the RT CPU stalled: the reply to the frame before could not be judged in time, or the frame went
 out late), `other` if not. The master's wake-up lateness is the same measurement cyclictest makes
-(true lateness, issue 14.1). Prints one JSON object.
+(true lateness, issue 14.1). SPIKES, if given, is the output of a cyclictest that ran at the same
+time on the emulators' CPU with `--spike=US` (lines `T: 0 Spike: LAT: TS: MONO_US`, bench/cycle-ab.sh
+runs it): a miss within 2 cycles after such a late wake-up of that CPU counts as `stall` too.
+Prints one JSON object.
 """
 
 import csv
 import json
 import pathlib
+import re
 import subprocess
 import sys
 import tempfile
@@ -41,6 +45,16 @@ def main():
                         "/rtmaster/cycle_timing"], check=True, capture_output=True)
         rows = list(csv.DictReader(out.open()))
     rows.sort(key=lambda r: int(r["cycle"]))
+    spikes = []  # (start, end) of each late wake-up of the emulators' CPU, CLOCK_MONOTONIC ns
+    if len(sys.argv) > 3:
+        for line in open(sys.argv[3]):
+            m = re.search(r"Spike:\s+(\d+): TS:\s+(\d+)", line)
+            if m:
+                lat_ns, ts_ns = int(m.group(1)) * 1000, int(m.group(2)) * 1000
+                spikes.append((ts_ns - lat_ns, ts_ns))
+    meta = json.loads(subprocess.run([rtmaster, "inspect", session, "--json"], check=True,
+                                     capture_output=True, text=True).stdout)["metadata"]
+    wall_to_mono = int(meta["start_mono_ns"]) - int(meta["start_wall_ns"])
     period_us = None
     cycles = [int(r["cycle"]) for r in rows]
     if len(cycles) > 1:
@@ -60,6 +74,10 @@ def main():
             continue
         lo = max(first, i - 2)
         stalled = period_us is not None and any(w >= period_us / 2 for w in wake[lo:i + 1])
+        if not stalled and spikes and period_us is not None:
+            t = int(rows[i]["stamp_ns"]) + wall_to_mono
+            t0 = t - int(3 * period_us * 1000)
+            stalled = any(a <= t and b >= t0 for a, b in spikes)
         misses["stall" if stalled else "other"] += 1
         if not stalled and len(other_cycles) < 20:
             other_cycles.append(cycles[i])
@@ -75,6 +93,7 @@ def main():
                    "complete_pct": round(100 * steady.count(COMPLETE) / n, 3) if n else None,
                    "misses_after_a_stall": misses["stall"], "misses_other": misses["other"],
                    "other_cycles": other_cycles},
+        "emulator_cpu_spikes": len(spikes),
         "all_cycles_complete_pct": round(100 * verdicts.count(COMPLETE) / len(rows), 3)
         if rows else None,
     }))

@@ -178,6 +178,13 @@ fn run(args: Args) -> Result<(), String> {
     }
     // One line `launch` collects (prefix `rt: `) for its summary and `rtmaster status`.
     eprintln!("joint-emulator {}: rt: {report}", spec.name);
+    if let Some(cpu) = wake::leg_cpu_from_env(spec.leg)? {
+        eprintln!(
+            "joint-emulator {}: pinned to CPU {cpu} ({})",
+            spec.name,
+            wake::LEG_CPUS_ENV
+        );
+    }
     let inject = bus_io::Injections {
         slow: args.inject_slow_reply,
         restart_at: args.inject_restart,

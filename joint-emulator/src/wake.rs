@@ -120,3 +120,37 @@ impl FrameWait {
         r
     }
 }
+
+/// Benchmark knob: `RTMASTER_JOINT_LEG_CPUS=0,1` pins the emulators of leg i to the i-th CPU of the
+/// list (cycling), instead of `realtime.emulator_cpu` for all: the joints of two legs then answer
+/// side by side instead of one after the other on one CPU (docs/performance.md, "Round trip").
+pub const LEG_CPUS_ENV: &str = "RTMASTER_JOINT_LEG_CPUS";
+
+/// Applies [`LEG_CPUS_ENV`] to this process; the CPU it pinned to, if the variable is set.
+pub fn leg_cpu_from_env(leg: usize) -> Result<Option<usize>, String> {
+    let Ok(v) = std::env::var(LEG_CPUS_ENV) else {
+        return Ok(None);
+    };
+    let cpus: Vec<usize> = v
+        .split(',')
+        .map(|c| c.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("environment {LEG_CPUS_ENV}={v:?}: expected CPU numbers like 0,1"))?;
+    if cpus.is_empty() {
+        return Ok(None);
+    }
+    let cpu = cpus[leg % cpus.len()];
+    // SAFETY: a zeroed cpu_set_t is empty; CPU_SET and sched_setaffinity get valid pointers.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc != 0 {
+        return Err(format!(
+            "{LEG_CPUS_ENV}: cannot pin to CPU {cpu}: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(Some(cpu))
+}
