@@ -226,85 +226,97 @@ pub fn reading(cfg: &Config) -> String {
     )
 }
 
+/// One controller's run as `main` hands it to its thread: the outcome, the trace rows (with
+/// `--csv`) and the log session written (unless `--no-log`).
+type RunResult = Result<(SimOutcome, Vec<csv::TraceRow>, Option<PathBuf>), String>;
+
+/// What every controller's run of one `rtmaster sim` shares.
+struct RunSetup<'a> {
+    cfg: &'a Config,
+    check: DivergenceCheck,
+    opts: SimOptions<'a>,
+    want_trace: bool,
+    log_dir: Option<PathBuf>,
+    stamp: String,
+}
+
+/// Controller `kind`'s run, with its log session `<stamp>-<kind>` when logging.
+fn run_controller(s: &RunSetup, kind: ControllerKind) -> RunResult {
+    let cfg = s.cfg;
+    let mut trace = Vec::new();
+    let log = match &s.log_dir {
+        Some(dir) => {
+            let session = format!("{}-{}", s.stamp, kind.as_str());
+            let mut info = RunInfo::from_config(cfg, &session, "sim", "none (simulation)");
+            info.controller = kind.as_str().to_string();
+            let (producer, handle) = logger::start(cfg, dir, info)
+                .map_err(|e| format!("starting the log in {}: {e}", dir.display()))?;
+            let period = cfg.cycle.period_ns as f64;
+            let started = sim_event(
+                cfg,
+                0,
+                EventLevel::Info,
+                EventKind::RunStarted,
+                NO_JOINT,
+                period,
+            );
+            producer.push_event_waiting(&started);
+            Some((producer, handle, dir.join(session)))
+        }
+        None => None,
+    };
+    let outcome = simulate_with(cfg, kind, &s.check, &s.opts, &mut |r| {
+        if s.want_trace {
+            trace.push(csv::TraceRow::from_record(r));
+        }
+        if let Some((producer, _, _)) = &log {
+            // The simulation outruns real time: wait for room rather than drop.
+            producer.push_cycle_waiting(r);
+        }
+    });
+    let session = match log {
+        Some((producer, handle, session)) => {
+            producer.push_event_waiting(&end_event(cfg, &outcome));
+            handle
+                .finish()
+                .map_err(|e| format!("finishing the log {}: {e}", session.display()))?;
+            Some(session)
+        }
+        None => None,
+    };
+    Ok((outcome, trace, session))
+}
+
 pub fn main(args: Args) -> Result<(), String> {
+    let cfg = configure(&args)?;
     if let Some(dir) = &args.report {
-        let cfg = configure(&args)?;
         return report::write_report(&cfg, dir);
     }
-    let cfg = configure(&args)?;
-    let check = DivergenceCheck::default();
     let started = Instant::now();
-    let kinds = kinds(args.controller);
-    let want_trace = args.csv.is_some();
-    let log_dir = (!args.no_log && cfg.log.enabled).then(|| {
-        args.log
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(&cfg.log.dir))
-    });
-    let stamp = logger::session_name("sim");
-    let delay_substeps = (args.torque_delay_us * 1e3 / cfg.model.substep_ns as f64)
-        .round()
-        .max(0.0) as u32;
-    let gaps = args.inject_gap.as_slice();
+    let setup = RunSetup {
+        cfg: &cfg,
+        check: DivergenceCheck::default(),
+        opts: SimOptions {
+            delay_substeps: (args.torque_delay_us * 1e3 / cfg.model.substep_ns as f64)
+                .round()
+                .max(0.0) as u32,
+            gaps: &args.inject_gap,
+        },
+        want_trace: args.csv.is_some(),
+        log_dir: (!args.no_log && cfg.log.enabled).then(|| {
+            args.log
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(&cfg.log.dir))
+        }),
+        stamp: logger::session_name("sim"),
+    };
     // Each controller runs on its own thread: the runs are independent.
-    type RunResult = Result<(SimOutcome, Vec<csv::TraceRow>, Option<PathBuf>), String>;
     let results: Vec<RunResult> = std::thread::scope(|scope| {
-        let handles: Vec<_> = kinds
-            .iter()
-            .map(|&kind| {
-                let cfg = &cfg;
-                let (log_dir, stamp) = (log_dir.clone(), stamp.clone());
-                scope.spawn(move || -> RunResult {
-                    let mut trace = Vec::new();
-                    let log = match &log_dir {
-                        Some(dir) => {
-                            let session = format!("{stamp}-{}", kind.as_str());
-                            let mut info =
-                                RunInfo::from_config(cfg, &session, "sim", "none (simulation)");
-                            info.controller = kind.as_str().to_string();
-                            let (producer, handle) =
-                                logger::start(cfg, dir, info).map_err(|e| {
-                                    format!("starting the log in {}: {e}", dir.display())
-                                })?;
-                            Some((producer, handle, dir.join(session)))
-                        }
-                        None => None,
-                    };
-                    if let Some((producer, _, _)) = &log {
-                        producer.push_event_waiting(&sim_event(
-                            cfg,
-                            0,
-                            EventLevel::Info,
-                            EventKind::RunStarted,
-                            NO_JOINT,
-                            cfg.cycle.period_ns as f64,
-                        ));
-                    }
-                    let opts = SimOptions {
-                        delay_substeps,
-                        gaps,
-                    };
-                    let outcome = simulate_with(cfg, kind, &check, &opts, &mut |r| {
-                        if want_trace {
-                            trace.push(csv::TraceRow::from_record(r));
-                        }
-                        if let Some((producer, _, _)) = &log {
-                            // The simulation outruns real time: wait for room rather than drop.
-                            producer.push_cycle_waiting(r);
-                        }
-                    });
-                    let session = match log {
-                        Some((producer, handle, session)) => {
-                            producer.push_event_waiting(&end_event(cfg, &outcome));
-                            handle.finish().map_err(|e| {
-                                format!("finishing the log {}: {e}", session.display())
-                            })?;
-                            Some(session)
-                        }
-                        None => None,
-                    };
-                    Ok((outcome, trace, session))
-                })
+        let handles: Vec<_> = kinds(args.controller)
+            .into_iter()
+            .map(|kind| {
+                let setup = &setup;
+                scope.spawn(move || run_controller(setup, kind))
             })
             .collect();
         handles

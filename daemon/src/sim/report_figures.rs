@@ -63,17 +63,44 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
     let st = trace(&cfg, ControllerKind::StTdc);
     let tdc = trace(&cfg, ControllerKind::Tdc);
     let events: Vec<Marker> = st.events.iter().chain(&tdc.events).cloned().collect();
-    let max = 6000;
     let mut md = String::from(
         "\n## Figures (scenario `paper`, 24 s, right leg, default reading)\n\n\
          Each legend sits beside its plot. Dashed vertical lines mark the run's events, named in the \
          top legend; a simulation has no bus, so only a divergence could appear, and \
          \"events: none\" says there was none.\n\n",
     );
+    fig5(&st, dir, &events)?;
+    md.push_str("![ST-TDC gains](fig5_gains.png)\n\nFig. 5 counterpart: the self-tuned gains.\n\n");
+    fig6(&st, &tdc, dir, &events)?;
+    md.push_str("![transient](fig6_transient.png)\n\nFig. 6 counterpart: gain, error and torque of joint 1 during the first 0.5 s.\n\n");
+    fig7(&cfg, &st, dir, &events)?;
+    md.push_str("![sliding variables](fig7_sliding.png)\n\nFig. 7 counterpart: s of each joint under ST-TDC.\n\n");
+    fig8(&st, &tdc, dir, &events)?;
+    md.push_str("![errors and torques](fig8_errors_torques.png)\n\nFig. 8 counterpart: tracking errors and control inputs, both controllers.\n");
+    Ok(md)
+}
 
-    // Fig. 5: the ST-TDC gains.
-    let g: Vec<Vec<(f64, f64)>> = st.gain.iter().map(|p| decimate(p, max)).collect();
-    let fig5 = [(
+/// Points per series in the whole-run figures.
+const MAX_POINTS: usize = 6000;
+
+/// ST-TDC's and TDC's series of one panel.
+fn pair<'a>(st: &'a [(f64, f64)], tdc: &'a [(f64, f64)]) -> Vec<Series<'a>> {
+    vec![
+        Series {
+            name: "ST-TDC",
+            points: st,
+        },
+        Series {
+            name: "TDC",
+            points: tdc,
+        },
+    ]
+}
+
+/// Fig. 5: the ST-TDC gains.
+fn fig5(st: &Trace, dir: &Path, events: &[Marker]) -> Result<(), String> {
+    let g: Vec<Vec<(f64, f64)>> = st.gain.iter().map(|p| decimate(p, MAX_POINTS)).collect();
+    let panels = [(
         "gain Mbar [kg m²]",
         (0..3)
             .map(|i| Series {
@@ -82,15 +109,12 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             })
             .collect(),
     )];
-    time_panels(
-        &dir.join(FILES[0]),
-        "ST-TDC gains Mbar (cf. paper Fig. 5)",
-        &fig5,
-        &events,
-    )?;
-    md.push_str("![ST-TDC gains](fig5_gains.png)\n\nFig. 5 counterpart: the self-tuned gains.\n\n");
+    let title = "ST-TDC gains Mbar (cf. paper Fig. 5)";
+    time_panels(&dir.join(FILES[0]), title, &panels, events)
+}
 
-    // Fig. 6: transient 0–0.5 s of joint 1: M̄, error, torque, both controllers.
+/// Fig. 6: transient 0–0.5 s of joint 1: M̄, error, torque, both controllers.
+fn fig6(st: &Trace, tdc: &Trace, dir: &Path, events: &[Marker]) -> Result<(), String> {
     let w = |p: &[(f64, f64)]| window(p, 0.0, 0.5);
     let (sg, tg, se, te, stq, ttq) = (
         w(&st.gain[0]),
@@ -100,61 +124,22 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
         w(&st.torque[0]),
         w(&tdc.torque[0]),
     );
-    let fig6 = [
-        (
-            "gain Mbar [kg m²]",
-            vec![
-                Series {
-                    name: "ST-TDC",
-                    points: &sg,
-                },
-                Series {
-                    name: "TDC",
-                    points: &tg,
-                },
-            ],
-        ),
-        (
-            "e [10⁻³ deg]",
-            vec![
-                Series {
-                    name: "ST-TDC",
-                    points: &se,
-                },
-                Series {
-                    name: "TDC",
-                    points: &te,
-                },
-            ],
-        ),
-        (
-            "τ [N m]",
-            vec![
-                Series {
-                    name: "ST-TDC",
-                    points: &stq,
-                },
-                Series {
-                    name: "TDC",
-                    points: &ttq,
-                },
-            ],
-        ),
+    let panels = [
+        ("gain Mbar [kg m²]", pair(&sg, &tg)),
+        ("e [10⁻³ deg]", pair(&se, &te)),
+        ("τ [N m]", pair(&stq, &ttq)),
     ];
-    time_panels(
-        &dir.join(FILES[1]),
-        "Transient t = 0–0.5 s, joint 1 (cf. paper Fig. 6)",
-        &fig6,
-        &events,
-    )?;
-    md.push_str("![transient](fig6_transient.png)\n\nFig. 6 counterpart: gain, error and torque of joint 1 during the first 0.5 s.\n\n");
+    let title = "Transient t = 0–0.5 s, joint 1 (cf. paper Fig. 6)";
+    time_panels(&dir.join(FILES[1]), title, &panels, events)
+}
 
-    // Fig. 7: the sliding variables of ST-TDC.
-    let s: Vec<Vec<(f64, f64)>> = st.sliding.iter().map(|p| decimate(p, max)).collect();
+/// Fig. 7: the sliding variables of ST-TDC, one panel per joint (drawn over each other, the three
+/// noisy traces hide all but the last).
+fn fig7(cfg: &Config, st: &Trace, dir: &Path, events: &[Marker]) -> Result<(), String> {
+    let s: Vec<Vec<(f64, f64)>> = st.sliding.iter().map(|p| decimate(p, MAX_POINTS)).collect();
     let unit = cfg.controller.st_tdc.sliding_unit.as_str();
     let label = format!("s [{unit}/s]");
-    // One panel per joint: drawn over each other, the three noisy traces hide all but the last.
-    let fig7: Vec<(&str, Vec<Series>)> = (0..3)
+    let panels: Vec<(&str, Vec<Series>)> = (0..3)
         .map(|i| {
             (
                 label.as_str(),
@@ -165,24 +150,20 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
             )
         })
         .collect();
-    time_panels(
-        &dir.join(FILES[2]),
-        "ST-TDC sliding variables (cf. paper Fig. 7)",
-        &fig7,
-        &events,
-    )?;
-    md.push_str("![sliding variables](fig7_sliding.png)\n\nFig. 7 counterpart: s of each joint under ST-TDC.\n\n");
+    let title = "ST-TDC sliding variables (cf. paper Fig. 7)";
+    time_panels(&dir.join(FILES[2]), title, &panels, events)
+}
 
-    // Fig. 8: errors and torques of both controllers, per joint.
+/// Fig. 8: errors and torques of both controllers, per joint.
+fn fig8(st: &Trace, tdc: &Trace, dir: &Path, events: &[Marker]) -> Result<(), String> {
+    let both =
+        |a: &[(f64, f64)], b: &[(f64, f64)]| [decimate(a, MAX_POINTS), decimate(b, MAX_POINTS)];
     let mut data: Vec<[Vec<(f64, f64)>; 2]> = Vec::new();
     for i in 0..3 {
-        data.push([
-            decimate(&st.error_mdeg[i], max),
-            decimate(&tdc.error_mdeg[i], max),
-        ]);
+        data.push(both(&st.error_mdeg[i], &tdc.error_mdeg[i]));
     }
     for i in 0..3 {
-        data.push([decimate(&st.torque[i], max), decimate(&tdc.torque[i], max)]);
+        data.push(both(&st.torque[i], &tdc.torque[i]));
     }
     let labels = [
         "e₁ [10⁻³ deg]",
@@ -192,31 +173,11 @@ pub fn figures(base: &Config, dir: &Path) -> Result<String, String> {
         "τ₂ [N m]",
         "τ₃ [N m]",
     ];
-    let fig8: Vec<(&str, Vec<Series>)> = data
+    let panels: Vec<(&str, Vec<Series>)> = data
         .iter()
         .zip(labels)
-        .map(|(d, l)| {
-            (
-                l,
-                vec![
-                    Series {
-                        name: "ST-TDC",
-                        points: &d[0],
-                    },
-                    Series {
-                        name: "TDC",
-                        points: &d[1],
-                    },
-                ],
-            )
-        })
+        .map(|(d, l)| (l, pair(&d[0], &d[1])))
         .collect();
-    time_panels(
-        &dir.join(FILES[3]),
-        "Tracking errors and torques (cf. paper Fig. 8)",
-        &fig8,
-        &events,
-    )?;
-    md.push_str("![errors and torques](fig8_errors_torques.png)\n\nFig. 8 counterpart: tracking errors and control inputs, both controllers.\n");
-    Ok(md)
+    let title = "Tracking errors and torques (cf. paper Fig. 8)";
+    time_panels(&dir.join(FILES[3]), title, &panels, events)
 }
