@@ -56,7 +56,8 @@ impl LinkLump {
 pub struct LegDynamics {
     p: Matrix3<f64>,
     q: Matrix3<f64>,
-    inertia: [f64; N],
+    /// M_φ's diagonal P_aa + I_a, a constant (the same sum the sub-step computed every time).
+    m_phi_diag: [f64; N],
     /// Σ_{i≥a} m_i u_ia (x and z parts), for gravity and potential energy.
     gx: [f64; N],
     gz: [f64; N],
@@ -101,14 +102,15 @@ impl LegDynamics {
                 gz[a] += link.mass_kg * uz;
             }
         }
+        let inertia = [
+            links[0].inertia_com_kgm2,
+            links[1].inertia_com_kgm2,
+            links[2].inertia_com_kgm2,
+        ];
         LegDynamics {
+            m_phi_diag: std::array::from_fn(|a| p[(a, a)] + inertia[a]),
             p,
             q,
-            inertia: [
-                links[0].inertia_com_kgm2,
-                links[1].inertia_com_kgm2,
-                links[2].inertia_com_kgm2,
-            ],
             gx,
             gz,
             rotor_kgm2,
@@ -136,11 +138,19 @@ impl LegDynamics {
         )
     }
 
+    /// The reflected rotor inertias N²J_m on M's diagonal, kg·m² (a floor of each joint's
+    /// effective inertia: M ⪰ diag(N²J_m)).
+    pub fn rotor_kgm2(&self) -> &[f64; N] {
+        &self.rotor_kgm2
+    }
+
+    #[inline(always)]
     fn absolute(q: &Vector3<f64>) -> Vector3<f64> {
         Vector3::new(q[0], q[0] + q[1], q[0] + q[1] + q[2])
     }
 
     /// Tᵀ v: joint-space torque from absolute-angle torque (suffix sums).
+    #[inline(always)]
     fn to_joint(v: Vector3<f64>) -> Vector3<f64> {
         Vector3::new(v[0] + v[1] + v[2], v[1] + v[2], v[2])
     }
@@ -153,6 +163,7 @@ impl LegDynamics {
 
     /// M(q) and C(q,q̇)q̇ + g(q) together: one set of sines and cosines for both (the integrator
     /// needs both at every sub-step, and the trigonometry was its largest cost).
+    #[inline(always)]
     pub fn mass_matrix_and_bias(
         &self,
         q: &Vector3<f64>,
@@ -162,6 +173,7 @@ impl LegDynamics {
         (self.mass_matrix_sc(&s, &c), self.bias_sc(&s, &c, qd))
     }
 
+    #[inline(always)]
     fn mass_matrix_sc(&self, s: &[f64; N], c: &[f64; N]) -> Matrix3<f64> {
         let m_phi = self.m_phi(s, c);
         let m_phi: [[f64; N]; N] = std::array::from_fn(|a| std::array::from_fn(|b| m_phi[(a, b)]));
@@ -183,10 +195,11 @@ impl LegDynamics {
         Matrix3::from_fn(|i, j| m[i][j])
     }
 
+    #[inline(always)]
     fn m_phi(&self, s: &[f64; N], c: &[f64; N]) -> Matrix3<f64> {
         let mut m = Matrix3::zeros();
         for a in 0..N {
-            m[(a, a)] = self.p[(a, a)] + self.inertia[a];
+            m[(a, a)] = self.m_phi_diag[a];
             for b in (a + 1)..N {
                 // cos(φb − φa), sin(φb − φa) from the angles' own sines and cosines.
                 let cd = c[b] * c[a] + s[b] * s[a];
@@ -205,6 +218,7 @@ impl LegDynamics {
         self.bias_sc(&s, &c, qd)
     }
 
+    #[inline(always)]
     fn bias_sc(&self, s: &[f64; N], c: &[f64; N], qd: &Vector3<f64>) -> Vector3<f64> {
         let phid = Self::absolute(qd);
         let mut h = Vector3::zeros();
@@ -225,6 +239,7 @@ impl LegDynamics {
         Self::to_joint(h)
     }
 
+    #[inline(always)]
     fn gravity_phi(&self, a: usize, s: f64, c: f64) -> f64 {
         -self.gravity_mps2 * (self.gx[a] * c + self.gz[a] * s)
     }
@@ -246,6 +261,7 @@ impl LegDynamics {
     }
 }
 
+#[inline(always)]
 fn sin_cos3(phi: &Vector3<f64>) -> ([f64; N], [f64; N]) {
     let (s0, c0) = phi[0].sin_cos();
     let (s1, c1) = phi[1].sin_cos();

@@ -24,6 +24,7 @@ impl JointFriction {
     /// Sliding friction torque acting on the joint (opposes motion), N·m. At exactly zero velocity
     /// the joint is sliding in `direction` (±1) from a release, where the Stribeck curve gives the
     /// full static level.
+    #[inline]
     pub fn sliding_nm(&self, velocity_rad_s: f64, direction: f64) -> f64 {
         let dir = if velocity_rad_s > 0.0 {
             1.0

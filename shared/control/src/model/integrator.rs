@@ -8,7 +8,7 @@
 
 use super::{JointFriction, LegDynamics, lu3};
 use crate::config::{Config, JOINTS_PER_LEG};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 const N: usize = JOINTS_PER_LEG;
 
@@ -68,7 +68,17 @@ impl LegModel {
     /// Smallest effective inertia 1 / (M⁻¹)_ii of joint i at q: what a TDC gain is compared with
     /// (single-joint stability needs M̄ < 2 J_eff, docs/control-notes.md).
     pub fn effective_inertia_kgm2(&self, q: &Vector3<f64>, i: usize) -> f64 {
-        match self.dynamics.mass_matrix(q).try_inverse() {
+        Self::effective_inertia_of(&self.mass_matrix_inverse(q), i)
+    }
+
+    /// M(q)⁻¹ (None: singular), for several [`LegModel::effective_inertia_of`] at one q.
+    pub fn mass_matrix_inverse(&self, q: &Vector3<f64>) -> Option<Matrix3<f64>> {
+        self.dynamics.mass_matrix(q).try_inverse()
+    }
+
+    /// 1 / (M⁻¹)_ii from an inverse (NaN for a singular M).
+    pub fn effective_inertia_of(inverse: &Option<Matrix3<f64>>, i: usize) -> f64 {
+        match inverse {
             Some(inv) => 1.0 / inv[(i, i)],
             None => f64::NAN,
         }
@@ -116,10 +126,12 @@ impl LegIntegrator {
     }
 
     /// A joint without static friction has nothing to hold it: it never locks.
+    #[inline(always)]
     fn can_stick(&self, i: usize) -> bool {
         self.model.friction[i].static_nm > 0.0
     }
 
+    #[inline(always)]
     fn substep(&self, state: &mut LegState, torque_nm: &[f64; N]) {
         let q = state.q();
         let qd = state.qd();
@@ -131,6 +143,9 @@ impl LegIntegrator {
         });
         let mut release_dir: [i8; N] = std::array::from_fn(|i| state.joints[i].release_dir);
         let mut x = Vector3::zeros();
+        // A sliding joint's friction depends on its velocity and release direction only, neither
+        // of which changes once it slides: computed once per sub-step (the same value every pass).
+        let mut sliding_nm: [Option<f64>; N] = [None; N];
         // Each pass releases at least one joint or ends; N + 1 passes bound it.
         for _ in 0..=N {
             let mut a: [[f64; N]; N] = std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
@@ -141,7 +156,9 @@ impl LegIntegrator {
                         row[i] = if r == i { -1.0 } else { 0.0 };
                     }
                 } else {
-                    b[i] += self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]));
+                    b[i] += *sliding_nm[i].get_or_insert_with(|| {
+                        self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]))
+                    });
                 }
             }
             x = Vector3::from(lu3::solve(a, b).unwrap_or([f64::NAN; N]));

@@ -6,62 +6,78 @@
 //! updates y − p·x), so results are bit for bit the same; the test below checks that against nalgebra.
 
 /// Solve `a x = b` (`a[row][col]`). `None` where nalgebra's solve returns `None` (a zero pivot in U).
-// Index loops mirror nalgebra's, whose order of operations the bit identity depends on.
-#[allow(clippy::needless_range_loop)]
-pub fn solve(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> Option<[f64; 3]> {
-    let mut swaps = [(0usize, 0usize); 3];
-    let mut n_swaps = 0;
-    for i in 0..3 {
-        let mut piv = i;
-        let mut max = a[i][i].abs();
-        for (r, row) in a.iter().enumerate().skip(i + 1) {
-            if row[i].abs() > max {
-                max = row[i].abs();
-                piv = r;
-            }
-        }
-        let diag = a[piv][i];
-        if diag == 0.0 {
-            continue;
-        }
-        if piv != i {
-            swaps[n_swaps] = (i, piv);
-            n_swaps += 1;
-            a.swap(i, piv);
+///
+/// Written out for 3×3 with the rows in locals, so the whole solve stays in registers (the loop form
+/// kept its rows on the stack and was a third of the sub-step's time). The row swaps are applied to
+/// `b` as they happen rather than after the factorisation, which is the same permutation in the
+/// same order; `b` takes no other part in the factorisation.
+#[inline(always)]
+pub fn solve(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let [mut r0, mut r1, mut r2] = a;
+    let [mut b0, mut b1, mut b2] = b;
+    // Column 0: pivot = first largest |a|; a zero pivot skips the column (no swap, no update).
+    let mut piv = 0;
+    let mut max = r0[0].abs();
+    if r1[0].abs() > max {
+        max = r1[0].abs();
+        piv = 1;
+    }
+    if r2[0].abs() > max {
+        piv = 2;
+    }
+    let diag = [r0[0], r1[0], r2[0]][piv];
+    if diag != 0.0 {
+        if piv == 1 {
+            std::mem::swap(&mut r0, &mut r1);
+            std::mem::swap(&mut b0, &mut b1);
+        } else if piv == 2 {
+            std::mem::swap(&mut r0, &mut r2);
+            std::mem::swap(&mut b0, &mut b2);
         }
         let inv_diag = 1.0 / diag;
-        for r in (i + 1)..3 {
-            a[r][i] *= inv_diag;
-        }
-        for k in (i + 1)..3 {
-            let p = a[i][k];
-            for r in (i + 1)..3 {
-                a[r][k] -= p * a[r][i];
-            }
+        r1[0] *= inv_diag;
+        r2[0] *= inv_diag;
+        for k in 1..3 {
+            let p = r0[k];
+            r1[k] -= p * r1[0];
+            r2[k] -= p * r2[0];
         }
     }
-    for &(i, piv) in &swaps[..n_swaps] {
-        b.swap(i, piv);
+    // Column 1. A row chosen over the diagonal's has a larger |a|, so it is never a zero pivot:
+    // swapping before the zero test is the same as nalgebra's swapping after it.
+    if r2[1].abs() > r1[1].abs() {
+        std::mem::swap(&mut r1, &mut r2);
+        std::mem::swap(&mut b1, &mut b2);
     }
+    let diag = r1[1];
+    if diag != 0.0 {
+        let inv_diag = 1.0 / diag;
+        r2[1] *= inv_diag;
+        let p = r1[2];
+        r2[2] -= p * r2[1];
+    }
+    // Column 2 has no rows below its pivot: nothing to scale or update.
     // L has a unit diagonal.
-    for i in 0..2 {
-        let c = b[i];
-        for r in (i + 1)..3 {
-            b[r] -= c * a[r][i];
-        }
+    b1 -= b0 * r1[0];
+    b2 -= b0 * r2[0];
+    b2 -= b1 * r2[1];
+    // Back substitution; a zero in U's diagonal has no solution.
+    if r2[2] == 0.0 {
+        return None;
     }
-    for i in (0..3).rev() {
-        let d = a[i][i];
-        if d == 0.0 {
-            return None;
-        }
-        let c = b[i] / d;
-        b[i] = c;
-        for r in 0..i {
-            b[r] -= c * a[r][i];
-        }
+    b2 /= r2[2];
+    b0 -= b2 * r0[2];
+    b1 -= b2 * r1[2];
+    if r1[1] == 0.0 {
+        return None;
     }
-    Some(b)
+    b1 /= r1[1];
+    b0 -= b1 * r0[1];
+    if r0[0] == 0.0 {
+        return None;
+    }
+    b0 /= r0[0];
+    Some([b0, b1, b2])
 }
 
 #[cfg(test)]
