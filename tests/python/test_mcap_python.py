@@ -97,11 +97,23 @@ def test_values_equal_inspect_csv(messages, topic):
             assert same(cell, value), f"{topic} {column}: csv {cell!r} != decoded {value!r}"
 
 
-def test_joint_state_carries_names_and_measurements(messages):
+def test_joint_state_carries_names_and_positions_controller_state_the_rest(messages):
+    """/joint_states: names and the measured angle (float64); velocity and effort are left empty
+    (the message allows it): controller_state carries them once, as float32."""
     (_, js), (_, cs) = by_topic(messages, "/joint_states")[0], by_topic(messages, "/rtmaster/controller_state")[0]
     assert len(js.name) == 6 and js.name[0] == "r_hip_pitch"
-    assert list(js.position) == list(cs.q_meas_rad)
-    assert list(js.effort) == list(cs.torque_actual_nm)
+    assert len(js.position) == 6 and all(isinstance(q, float) for q in js.position)
+    assert list(js.velocity) == [] and list(js.effort) == []
+    assert len(cs.qd_meas_rad_s) == len(cs.torque_actual_nm) == len(cs.position_counts) == 6
+    assert not hasattr(cs, "q_meas_rad")
+
+
+def test_float32_fields_hold_float32_values(messages):
+    """Every controller_state float is a float32 (its value survives a round trip through one)."""
+    import struct
+    for _, cs in by_topic(messages, "/rtmaster/controller_state")[:50]:
+        for v in list(cs.error_rad) + list(cs.gain_kgm2) + list(cs.torque_cmd_nm):
+            assert struct.unpack("<f", struct.pack("<f", v))[0] == v
 
 
 def test_rosout_summarises_the_deadline_miss_flood(messages):

@@ -100,7 +100,10 @@ fn two_foxglove_clients_watch_a_launch_one_exact_and_one_stalled_that_loses_and_
         .to_string();
     eprintln!("{:.1} s: live view at {url}", t0.elapsed().as_secs_f64());
     let reader = node_client(&url, &[]);
-    let staller = node_client(&url, &["--stall-after", "300", "--stall-ms", "4000"]);
+    // 8 s without reading: ≈ 6 MB of messages at log format 2's ≈ 0.77 MB/s, beyond what the
+    // kernel's socket buffers (≈ 4 MB send + the unread receive buffer) absorb before the
+    // server's queue for this client must overflow (4 s did with format 1's 1.4 MB/s).
+    let staller = node_client(&url, &["--stall-after", "300", "--stall-ms", "8000"]);
     let (status, stdout) = launch.wait_timeout(Duration::from_secs(90));
     assert!(
         status.success(),

@@ -82,13 +82,15 @@ fn log_cycles(cfg: &Config, name: &str, cycles: u64, every: u64) -> Vec<std::pat
     summary.files
 }
 
-fn chunk_count(file: &std::path::Path) -> usize {
+/// (chunks, their uncompressed bytes) of a finished file.
+fn chunk_count(file: &std::path::Path) -> (usize, u64) {
     let bytes = std::fs::read(file).unwrap();
-    mcap::Summary::read(&bytes)
+    let chunks = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("a finished file has a summary")
-        .chunk_indexes
-        .len()
+        .chunk_indexes;
+    let uncompressed = chunks.iter().map(|c| c.uncompressed_size).sum();
+    (chunks.len(), uncompressed)
 }
 
 #[test]
@@ -115,7 +117,7 @@ fn logger_memory_is_the_open_files_chunk_index_and_returns_at_every_rotation() {
     );
 
     // Part 2: one file, 450 s of record time, a chunk closed by every 10-ms flush and every
-    // 1 MiB (≈ 800 cycles). The open chunk's message index swings the heap by tens of KiB, so
+    // 1 MiB (≈ 1250 cycles). The open chunk's message index swings the heap by tens of KiB, so
     // the slope is taken over hundreds of chunks: growth between 50 s and 450 s divided by the
     // chunks written in between is what each chunk costs until the file is finished.
     let mut cfg = Config::default_config();
@@ -123,7 +125,7 @@ fn logger_memory_is_the_open_files_chunk_index_and_returns_at_every_rotation() {
     let files = log_cycles(&cfg, "mem_one_file", 450_001, 10_000);
     assert_eq!(files.len(), 1);
     let s = samples();
-    let chunks = chunk_count(&files[0]);
+    let (chunks, uncompressed) = chunk_count(&files[0]);
     let growth = s[45] - s[5];
     // Chunks are spread evenly enough over record time for 40/45 of them to fall in between.
     let chunks_between = (chunks * 40 / 45).max(1) as i64;
@@ -132,7 +134,10 @@ fn logger_memory_is_the_open_files_chunk_index_and_returns_at_every_rotation() {
         "MEASURED logger heap within one file: +{growth} B from 50 s to 450 s, {chunks} chunks \
          in the file, ≈ {per_chunk} B per chunk; samples {s:?}"
     );
-    assert!(chunks >= 450, "at least one chunk per MiB: {chunks}");
+    assert!(
+        chunks as u64 >= uncompressed >> 20,
+        "at least one chunk per MiB: {chunks} for {uncompressed} B"
+    );
     assert!(
         per_chunk < 1024,
         "each chunk costs {per_chunk} B of heap until the file ends: more than an index entry"

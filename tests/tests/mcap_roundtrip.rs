@@ -4,7 +4,7 @@
 use rtmaster::inspect::{self, Window};
 use rtmaster::logger::{self, RunInfo, selftest::synthetic_record};
 use rtmaster_shared::config::Config;
-use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, NO_JOINT};
+use rtmaster_shared::record::{EventKind, EventLevel, EventRecord, JointCycle, NO_JOINT};
 use rtmaster_shared::topics;
 use rtmaster_system_tests::temp_dir;
 
@@ -12,6 +12,19 @@ fn info(cfg: &Config, session: &str) -> RunInfo {
     let mut info = RunInfo::from_config(cfg, session, "lockstep", "test: none");
     info.start_wall_ns = 1_765_000_000_000_000_000;
     info
+}
+
+/// The joints as the log holds what Table 1 reads: e, ė and M̄ as float32.
+fn as_logged(joints: &[JointCycle]) -> Vec<JointCycle> {
+    joints
+        .iter()
+        .map(|x| JointCycle {
+            error_rad: f64::from(x.error_rad as f32),
+            error_rate_rad_s: f64::from(x.error_rate_rad_s as f32),
+            gain_kgm2: f64::from(x.gain_kgm2 as f32),
+            ..*x
+        })
+        .collect()
 }
 
 #[test]
@@ -55,20 +68,24 @@ fn every_cycle_comes_back_equal_and_in_order() {
         assert_eq!(c.controller, "st-tdc");
         let j = r.joints();
         let fields = c.float_fields();
-        let expected: [Vec<f64>; 13] = [
-            j.iter().map(|x| x.q_des_rad).collect(),
-            j.iter().map(|x| x.qd_des_rad_s).collect(),
-            j.iter().map(|x| x.qdd_des_rad_s2).collect(),
-            j.iter().map(|x| x.q_meas_rad).collect(),
-            j.iter().map(|x| x.qd_meas_rad_s).collect(),
-            j.iter().map(|x| x.qdd_meas_rad_s2).collect(),
-            j.iter().map(|x| x.error_rad).collect(),
-            j.iter().map(|x| x.error_rate_rad_s).collect(),
-            j.iter().map(|x| x.torque_cmd_nm).collect(),
-            j.iter().map(|x| x.torque_actual_nm).collect(),
-            j.iter().map(|x| x.sliding).collect(),
-            j.iter().map(|x| x.gain_kgm2).collect(),
-            j.iter().map(|x| x.tde_nm).collect(),
+        // Logged as float32 (docs/logging.md, "What each field is stored as"): each value comes
+        // back as the nearest f32, widened.
+        let f32s = |g: fn(&JointCycle) -> f64| -> Vec<f64> {
+            j.iter().map(|x| f64::from(g(x) as f32)).collect()
+        };
+        let expected: [Vec<f64>; 12] = [
+            f32s(|x| x.q_des_rad),
+            f32s(|x| x.qd_des_rad_s),
+            f32s(|x| x.qdd_des_rad_s2),
+            f32s(|x| x.qd_meas_rad_s),
+            f32s(|x| x.qdd_meas_rad_s2),
+            f32s(|x| x.error_rad),
+            f32s(|x| x.error_rate_rad_s),
+            f32s(|x| x.torque_cmd_nm),
+            f32s(|x| x.torque_actual_nm),
+            f32s(|x| x.sliding),
+            f32s(|x| x.gain_kgm2),
+            f32s(|x| x.tde_nm),
         ];
         for ((name, got), want) in fields.iter().zip(&expected) {
             assert_eq!(*got, want.as_slice(), "cycle {i} {name}");
@@ -99,9 +116,9 @@ fn every_cycle_comes_back_equal_and_in_order() {
         let js = &log.joint_states[i];
         assert_eq!(js.stamp_ns, stamp);
         assert_eq!(js.name, info.joint_names);
-        assert_eq!(js.position, expected[3]);
-        assert_eq!(js.velocity, expected[4]);
-        assert_eq!(js.effort, expected[9]);
+        // The measured angle to float32; velocity and effort are controller_state's.
+        assert_eq!(js.position, f32s(|x| x.q_meas_rad));
+        assert!(js.velocity.is_empty() && js.effort.is_empty());
     }
     for w in log.controller.windows(2) {
         assert!(w[1].stamp_ns > w[0].stamp_ns);
@@ -122,9 +139,10 @@ fn every_cycle_comes_back_equal_and_in_order() {
         (n, 0, 0)
     );
     assert_eq!(s.tracking.joints.len(), joints);
+    // The same computation over what the log holds: e, ė and M̄ as float32.
     let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), joints);
     for r in &records {
-        acc.push(r.cycle, r.joints());
+        acc.push(r.cycle, &as_logged(r.joints()));
     }
     let names: Vec<String> = cfg.joint_names().map(String::from).collect();
     assert_eq!(s.tracking, acc.finish(&names));
@@ -314,7 +332,7 @@ fn tracking_table_covers_the_control_phase_like_the_daemon() {
     );
     let mut acc = rtmaster_shared::metrics::TrackingAccumulator::new(cfg.period_s(), 6);
     for r in &records[k0 as usize..(k0 + 1_000) as usize] {
-        acc.push(r.cycle - k0, r.joints());
+        acc.push(r.cycle - k0, &as_logged(r.joints()));
     }
     let names: Vec<String> = cfg.joint_names().map(String::from).collect();
     let expected = acc.finish(&names);

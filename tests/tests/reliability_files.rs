@@ -91,6 +91,11 @@ fn finished_log(dir: &Path) -> PathBuf {
     dir.join("s").join("s_0.mcap")
 }
 
+/// Half the log's bytes: a crash in the middle of the run.
+fn half(log: &Path) -> usize {
+    std::fs::metadata(log).unwrap().len() as usize / 2
+}
+
 /// What a crash leaves: the first `bytes` of a log, named like a session file of ours.
 fn crashed_copy(log: &Path, dir: &Path, session: &str, bytes: usize) -> PathBuf {
     let d = dir.join(session);
@@ -293,11 +298,11 @@ fn salvage_follows_no_symlink_and_keeps_mode_and_owner() {
     let dir = temp_dir("files_salvage");
     let log = finished_log(&dir.join("src"));
     let logs = dir.join("logs");
-    let crashed = crashed_copy(&log, &logs, "c", 1_500_000);
+    let crashed = crashed_copy(&log, &logs, "c", half(&log));
     std::fs::set_permissions(&crashed, std::fs::Permissions::from_mode(0o640)).unwrap();
     std::os::unix::fs::chown(&crashed, Some(4321), Some(4322)).unwrap();
     // A symlink named like a session file, pointing at another crashed log (root-only).
-    let secret = crashed_copy(&log, &dir.join("secret"), "x", 1_500_000);
+    let secret = crashed_copy(&log, &dir.join("secret"), "x", half(&log));
     std::fs::set_permissions(&secret, std::fs::Permissions::from_mode(0o600)).unwrap();
     let secret_bytes = std::fs::read(&secret).unwrap();
     let planted = logs.join("c").join("c_1.mcap");
@@ -340,7 +345,7 @@ fn salvage_stopped_at_its_memory_limit_leaves_the_log_as_it_was_and_no_temporary
     let dir = temp_dir("files_salvage_limit");
     let log = finished_log(&dir.join("src"));
     let logs = dir.join("logs");
-    let crashed = crashed_copy(&log, &logs, "c", 1_500_000);
+    let crashed = crashed_copy(&log, &logs, "c", half(&log));
     let before = std::fs::read(&crashed).unwrap();
     // 16 MiB of address space: the worker cannot even map its buffers and dies.
     let o = run(

@@ -49,11 +49,31 @@ fn sim_log_is_complete_decodes_in_python_and_inspect_equals_sim() {
     ] {
         assert_eq!(summary["messages_per_topic"][topic], 24_000, "{topic}");
     }
-    // The same numbers, not just the same printed digits.
-    assert_eq!(
-        summary["tracking"]["joints"],
+    // The same numbers to float32's resolution: the log stores e, ė and M̄ as float32
+    // (docs/logging.md, "What each field is stored as"), so each logged value is within 2⁻²⁴ of
+    // sim's, relatively, and so are RMS values, peaks and gains computed from them.
+    let (from_log, from_sim) = (
+        summary["tracking"]["joints"].as_array().unwrap(),
         sim["controllers"]["st-tdc"]["table"]["joints"]
+            .as_array()
+            .unwrap(),
     );
+    assert_eq!(from_log.len(), from_sim.len());
+    for (l, s) in from_log.iter().zip(from_sim) {
+        let (l, s) = (l.as_object().unwrap(), s.as_object().unwrap());
+        assert_eq!(l.keys().collect::<Vec<_>>(), s.keys().collect::<Vec<_>>());
+        for (key, want) in s {
+            let got = &l[key];
+            match (got.as_f64(), want.as_f64()) {
+                (Some(g), Some(w)) if key != "peak_error_time_s" => assert!(
+                    (g - w).abs() <= w.abs() * 2f64.powi(-23),
+                    "{}: {key} {g} from the log, {w} from sim",
+                    s["joint"]
+                ),
+                _ => assert_eq!(got, want, "{}: {key}", s["joint"]),
+            }
+        }
+    }
 
     let file = std::fs::read_dir(&session)
         .unwrap()

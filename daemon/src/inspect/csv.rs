@@ -75,19 +75,21 @@ impl<W: Write> TraceCsv<W> {
     }
 }
 
-/// `--topic trace`: the controller state of the log at `path` as the trace; returns the row count.
+/// `--topic trace`: the controller state of the log at `path` as the trace, with q from
+/// `/joint_states` (the same cycle's stamp); returns the row count.
 /// `cycle` and `t_s` are the log's (a `sim` log counts control cycles; a daemon's, bus cycles).
 fn write_trace(path: &Path, window: Window, out: &Path) -> Result<usize, String> {
     let log = load(path, window)?;
     let e = |e: std::io::Error| format!("{}: {e}", out.display());
     let file = std::io::BufWriter::new(std::fs::File::create(out).map_err(e)?);
     let mut w = TraceCsv::new(file, &log.joint_names).map_err(e)?;
-    for m in &log.controller {
+    let positions = log.positions_of(&log.controller);
+    for (m, q) in log.controller.iter().zip(positions) {
         let joints = (0..m.q_des_rad.len()).map(|i| {
             let at = |v: &[f64]| v.get(i).copied().unwrap_or(f64::NAN);
             [
                 at(&m.q_des_rad),
-                at(&m.q_meas_rad),
+                at(q.unwrap_or_default()),
                 at(&m.error_rad),
                 at(&m.torque_cmd_nm),
                 at(&m.gain_kgm2),

@@ -197,6 +197,22 @@ impl std::ops::Deref for Log {
     }
 }
 
+impl Log {
+    /// The encoder-measured positions (`/joint_states.position`, rad) of each message of `msgs`
+    /// (a stretch of [`Log::controller`]), matched by stamp: `None` where the log lost it.
+    pub fn positions_of(&self, msgs: &[ControllerStateMsg]) -> Vec<Option<&[f64]>> {
+        let mut js = self.joint_states.iter().peekable();
+        msgs.iter()
+            .map(|m| {
+                while js.next_if(|j| j.stamp_ns < m.stamp_ns).is_some() {}
+                js.peek()
+                    .filter(|j| j.stamp_ns == m.stamp_ns)
+                    .map(|j| j.position.as_slice())
+            })
+            .collect()
+    }
+}
+
 pub fn load(path: &Path, window: Window) -> Result<Log, String> {
     let mut log = Log::default();
     log.info = scan(path, window, None, |_, m| match m {

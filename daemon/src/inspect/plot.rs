@@ -23,7 +23,6 @@ const MAX_POINTS: usize = 4000;
 fn controller_fields_zero(m: &ControllerStateMsg) -> bool {
     [
         &m.q_des_rad,
-        &m.q_meas_rad,
         &m.error_rad,
         &m.torque_cmd_nm,
         &m.gain_kgm2,
@@ -94,7 +93,17 @@ fn joint_plot(log: &Log, joint: usize, markers: &[Marker], path: &Path) -> Resul
     };
     let at = |v: &Vec<f64>| v.get(joint).copied();
     let q_des = trace(&|m| at(&m.q_des_rad).map(f64::to_degrees), control);
-    let q = trace(&|m| at(&m.q_meas_rad).map(f64::to_degrees), control);
+    let q = plot::decimate(
+        &control
+            .iter()
+            .zip(log.positions_of(control))
+            .map(|(m, q)| {
+                let deg = q.and_then(|q| q.get(joint)).map(|q| q.to_degrees());
+                (log.time_s(m.stamp_ns), deg.unwrap_or(f64::NAN))
+            })
+            .collect::<Vec<_>>(),
+        MAX_POINTS,
+    );
     let e = trace(&|m| at(&m.error_rad).map(|e| e.to_degrees() * 1e3), control);
     let cmd = trace(&|m| at(&m.torque_cmd_nm), control);
     let actual = trace(&|m| at(&m.torque_actual_nm), &log.controller);

@@ -1,7 +1,7 @@
 use super::*;
 use crate::inspect::load::LogInfo;
 use crate::plot::{COLORS, FIGURE_WIDTH_PX, LEGEND_WIDTH_PX, marker_color, png_check};
-use rtmaster_shared::cdr::decode::{CycleTimingMsg, LogMsg};
+use rtmaster_shared::cdr::decode::{CycleTimingMsg, JointStateMsg, LogMsg};
 use rtmaster_shared::config::DEFAULT_TOML;
 
 const PERIOD_NS: u64 = 1_000_000;
@@ -45,13 +45,17 @@ fn daemon_like_log() -> Log {
             stamp_ns: k * PERIOD_NS,
             cycle: k,
             q_des_rad: v(0.1),
-            q_meas_rad: v(0.099),
             error_rad: v(1e-5),
             torque_cmd_nm: v(0.5),
             torque_actual_nm: vec![if k < 2105 { 0.4 } else { 0.0 }; 2],
             gain_kgm2: v(0.02),
             sliding: v(0.01),
             ..ControllerStateMsg::default()
+        });
+        log.joint_states.push(JointStateMsg {
+            stamp_ns: k * PERIOD_NS,
+            position: v(0.099),
+            ..JointStateMsg::default()
         });
         log.timing.push(CycleTimingMsg {
             stamp_ns: k * PERIOD_NS,

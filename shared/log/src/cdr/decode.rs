@@ -119,7 +119,6 @@ pub struct ControllerStateMsg {
     pub q_des_rad: Vec<f64>,
     pub qd_des_rad_s: Vec<f64>,
     pub qdd_des_rad_s2: Vec<f64>,
-    pub q_meas_rad: Vec<f64>,
     pub qd_meas_rad_s: Vec<f64>,
     pub qdd_meas_rad_s2: Vec<f64>,
     pub error_rad: Vec<f64>,
@@ -138,13 +137,13 @@ pub struct ControllerStateMsg {
 }
 
 impl ControllerStateMsg {
-    /// The float64[] fields by schema name, in schema order (CSV export, plots).
-    pub fn float_fields(&self) -> [(&'static str, &[f64]); 13] {
+    /// The float arrays by schema name, in schema order (CSV export, plots), each value widened
+    /// to f64 exactly as logged.
+    pub fn float_fields(&self) -> [(&'static str, &[f64]); 12] {
         [
             ("q_des_rad", &self.q_des_rad),
             ("qd_des_rad_s", &self.qd_des_rad_s),
             ("qdd_des_rad_s2", &self.qdd_des_rad_s2),
-            ("q_meas_rad", &self.q_meas_rad),
             ("qd_meas_rad_s", &self.qd_meas_rad_s),
             ("qdd_meas_rad_s2", &self.qdd_meas_rad_s2),
             ("error_rad", &self.error_rad),
@@ -209,6 +208,11 @@ fn f64s(r: &mut CdrReader<'_>) -> Result<Vec<f64>, CdrError> {
     r.seq(|r| r.f64())
 }
 
+/// A `float32[]`, each value widened to f64 (exact).
+fn f32s(r: &mut CdrReader<'_>) -> Result<Vec<f64>, CdrError> {
+    r.seq(|r| r.f32().map(f64::from))
+}
+
 pub fn joint_state(data: &[u8]) -> Result<JointStateMsg, CdrError> {
     let mut r = CdrReader::new(data)?;
     let (stamp_ns, frame_id) = header(&mut r)?;
@@ -231,19 +235,18 @@ pub fn controller_state(data: &[u8]) -> Result<ControllerStateMsg, CdrError> {
         cycle: r.u64()?,
         time_s: r.f64()?,
         controller: r.string()?,
-        q_des_rad: f64s(&mut r)?,
-        qd_des_rad_s: f64s(&mut r)?,
-        qdd_des_rad_s2: f64s(&mut r)?,
-        q_meas_rad: f64s(&mut r)?,
-        qd_meas_rad_s: f64s(&mut r)?,
-        qdd_meas_rad_s2: f64s(&mut r)?,
-        error_rad: f64s(&mut r)?,
-        error_rate_rad_s: f64s(&mut r)?,
-        torque_cmd_nm: f64s(&mut r)?,
-        torque_actual_nm: f64s(&mut r)?,
-        sliding: f64s(&mut r)?,
-        gain_kgm2: f64s(&mut r)?,
-        tde_nm: f64s(&mut r)?,
+        q_des_rad: f32s(&mut r)?,
+        qd_des_rad_s: f32s(&mut r)?,
+        qdd_des_rad_s2: f32s(&mut r)?,
+        qd_meas_rad_s: f32s(&mut r)?,
+        qdd_meas_rad_s2: f32s(&mut r)?,
+        error_rad: f32s(&mut r)?,
+        error_rate_rad_s: f32s(&mut r)?,
+        torque_cmd_nm: f32s(&mut r)?,
+        torque_actual_nm: f32s(&mut r)?,
+        sliding: f32s(&mut r)?,
+        gain_kgm2: f32s(&mut r)?,
+        tde_nm: f32s(&mut r)?,
         position_counts: r.seq(|r| r.i32())?,
         statusword: r.seq(|r| r.u16())?,
         al_status_code: r.seq(|r| r.u16())?,
@@ -261,9 +264,9 @@ pub fn cycle_timing(data: &[u8]) -> Result<CycleTimingMsg, CdrError> {
         frame_id,
         cycle: r.u64()?,
         time_s: r.f64()?,
-        wake_latency_us: r.f64()?,
-        compute_us: r.f64()?,
-        round_trip_us: r.f64()?,
+        wake_latency_us: r.f32()?.into(),
+        compute_us: r.f32()?.into(),
+        round_trip_us: r.f32()?.into(),
         wkc_answered: r.u16()?,
         wkc_expected: r.u16()?,
         wkc_verdict: r.u8()?,

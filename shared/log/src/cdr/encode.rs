@@ -12,7 +12,11 @@ fn header(w: &mut CdrWriter, stamp_ns: u64) {
     w.str("");
 }
 
-/// `sensor_msgs/msg/JointState`: names, measured position, velocity and reported torque.
+/// `sensor_msgs/msg/JointState`: names and the encoder-measured position, rounded to the nearest
+/// float32 in the message's float64 (the count stays exact: |counts| < 2²³, see docs/logging.md,
+/// "What each field is stored as"; the zeroed low mantissa bits cost next to nothing compressed).
+/// Velocity and effort are left empty, as the message allows: `/rtmaster/controller_state`
+/// carries them (`qd_meas_rad_s`, `torque_actual_nm`), and one copy is what the log can afford.
 pub fn joint_state<S: AsRef<str>>(
     w: &mut CdrWriter,
     stamp_ns: u64,
@@ -26,9 +30,9 @@ pub fn joint_state<S: AsRef<str>>(
     for i in 0..joints.len() {
         w.str(joint_names.get(i).map_or("", |s| s.as_ref()));
     }
-    w.seq_f64(joints.len(), |i| joints[i].q_meas_rad);
-    w.seq_f64(joints.len(), |i| joints[i].qd_meas_rad_s);
-    w.seq_f64(joints.len(), |i| joints[i].torque_actual_nm);
+    w.seq_f64(joints.len(), |i| f64::from(joints[i].q_meas_rad as f32));
+    w.seq_len(0);
+    w.seq_len(0);
 }
 
 /// The controller's name in the log, from the record's code (`ControllerKind::code()`).
@@ -45,19 +49,19 @@ pub fn controller_state(w: &mut CdrWriter, stamp_ns: u64, controller: &str, rec:
     w.u64(rec.cycle);
     w.f64(rec.scheduled_ns as f64 * 1e-9);
     w.str(controller);
-    w.seq_f64(n, |i| j[i].q_des_rad);
-    w.seq_f64(n, |i| j[i].qd_des_rad_s);
-    w.seq_f64(n, |i| j[i].qdd_des_rad_s2);
-    w.seq_f64(n, |i| j[i].q_meas_rad);
-    w.seq_f64(n, |i| j[i].qd_meas_rad_s);
-    w.seq_f64(n, |i| j[i].qdd_meas_rad_s2);
-    w.seq_f64(n, |i| j[i].error_rad);
-    w.seq_f64(n, |i| j[i].error_rate_rad_s);
-    w.seq_f64(n, |i| j[i].torque_cmd_nm);
-    w.seq_f64(n, |i| j[i].torque_actual_nm);
-    w.seq_f64(n, |i| j[i].sliding);
-    w.seq_f64(n, |i| j[i].gain_kgm2);
-    w.seq_f64(n, |i| j[i].tde_nm);
+    // float32: docs/logging.md, "What each field is stored as".
+    w.seq_f32(n, |i| j[i].q_des_rad);
+    w.seq_f32(n, |i| j[i].qd_des_rad_s);
+    w.seq_f32(n, |i| j[i].qdd_des_rad_s2);
+    w.seq_f32(n, |i| j[i].qd_meas_rad_s);
+    w.seq_f32(n, |i| j[i].qdd_meas_rad_s2);
+    w.seq_f32(n, |i| j[i].error_rad);
+    w.seq_f32(n, |i| j[i].error_rate_rad_s);
+    w.seq_f32(n, |i| j[i].torque_cmd_nm);
+    w.seq_f32(n, |i| j[i].torque_actual_nm);
+    w.seq_f32(n, |i| j[i].sliding);
+    w.seq_f32(n, |i| j[i].gain_kgm2);
+    w.seq_f32(n, |i| j[i].tde_nm);
     w.seq_len(n);
     for x in j {
         w.i32(x.position_counts);
@@ -84,9 +88,10 @@ pub fn controller_state(w: &mut CdrWriter, stamp_ns: u64, controller: &str, rec:
     }
 }
 
-/// Nanoseconds as float64 microseconds: what viewers plot without BigInt.
-pub fn ns_to_us(ns: f64) -> f64 {
-    ns / 1000.0
+/// Nanoseconds as float32 microseconds: what viewers plot without BigInt, exact to the
+/// nanosecond below 2²⁴ ns (16.7 ms).
+pub fn ns_to_us(ns: f64) -> f32 {
+    (ns / 1000.0) as f32
 }
 
 /// `rtmaster_msgs/msg/CycleTiming`.
@@ -95,9 +100,9 @@ pub fn cycle_timing(w: &mut CdrWriter, stamp_ns: u64, rec: &CycleRecord) {
     header(w, stamp_ns);
     w.u64(rec.cycle);
     w.f64(rec.scheduled_ns as f64 * 1e-9);
-    w.f64(ns_to_us(rec.wake_latency_ns as f64));
-    w.f64(ns_to_us(rec.compute_ns as f64));
-    w.f64(ns_to_us(rec.round_trip_ns as f64));
+    w.f32(ns_to_us(rec.wake_latency_ns as f64));
+    w.f32(ns_to_us(rec.compute_ns as f64));
+    w.f32(ns_to_us(rec.round_trip_ns as f64));
     w.u16(rec.wkc_answered);
     w.u16(rec.wkc_expected);
     w.u8(rec.wkc_verdict);

@@ -73,6 +73,9 @@ impl<'a> CdrReader<'a> {
     pub fn u64(&mut self) -> Result<u64, CdrError> {
         Ok(u64::from_le_bytes(self.array()?))
     }
+    pub fn f32(&mut self) -> Result<f32, CdrError> {
+        Ok(f32::from_le_bytes(self.array()?))
+    }
     pub fn f64(&mut self) -> Result<f64, CdrError> {
         Ok(f64::from_le_bytes(self.array()?))
     }

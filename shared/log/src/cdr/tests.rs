@@ -32,19 +32,18 @@ struct ControllerState {
     cycle: u64,
     time_s: f64,
     controller: String,
-    q_des_rad: Vec<f64>,
-    qd_des_rad_s: Vec<f64>,
-    qdd_des_rad_s2: Vec<f64>,
-    q_meas_rad: Vec<f64>,
-    qd_meas_rad_s: Vec<f64>,
-    qdd_meas_rad_s2: Vec<f64>,
-    error_rad: Vec<f64>,
-    error_rate_rad_s: Vec<f64>,
-    torque_cmd_nm: Vec<f64>,
-    torque_actual_nm: Vec<f64>,
-    sliding: Vec<f64>,
-    gain_kgm2: Vec<f64>,
-    tde_nm: Vec<f64>,
+    q_des_rad: Vec<f32>,
+    qd_des_rad_s: Vec<f32>,
+    qdd_des_rad_s2: Vec<f32>,
+    qd_meas_rad_s: Vec<f32>,
+    qdd_meas_rad_s2: Vec<f32>,
+    error_rad: Vec<f32>,
+    error_rate_rad_s: Vec<f32>,
+    torque_cmd_nm: Vec<f32>,
+    torque_actual_nm: Vec<f32>,
+    sliding: Vec<f32>,
+    gain_kgm2: Vec<f32>,
+    tde_nm: Vec<f32>,
     position_counts: Vec<i32>,
     statusword: Vec<u16>,
     al_status_code: Vec<u16>,
@@ -58,9 +57,9 @@ struct CycleTiming {
     header: Header,
     cycle: u64,
     time_s: f64,
-    wake_latency_us: f64,
-    compute_us: f64,
-    round_trip_us: f64,
+    wake_latency_us: f32,
+    compute_us: f32,
+    round_trip_us: f32,
     wkc_answered: u16,
     wkc_expected: u16,
     wkc_verdict: u8,
@@ -189,9 +188,9 @@ fn joint_state_matches_cdr_crate() {
         let expected = reference(&JointState {
             header: header(),
             name: names(n as usize),
-            position: j.iter().map(|x| x.q_meas_rad).collect(),
-            velocity: j.iter().map(|x| x.qd_meas_rad_s).collect(),
-            effort: j.iter().map(|x| x.torque_actual_nm).collect(),
+            position: j.iter().map(|x| f64::from(x.q_meas_rad as f32)).collect(),
+            velocity: vec![],
+            effort: vec![],
         });
         let mut w = CdrWriter::default();
         encode::joint_state(&mut w, STAMP_NS, &names(n as usize), &rec);
@@ -200,9 +199,12 @@ fn joint_state_matches_cdr_crate() {
         assert_eq!(d.stamp_ns, STAMP_NS);
         assert_eq!(d.name, names(n as usize));
         assert_eq!(
-            d.effort,
-            j.iter().map(|x| x.torque_actual_nm).collect::<Vec<_>>()
+            d.position,
+            j.iter()
+                .map(|x| f64::from(x.q_meas_rad as f32))
+                .collect::<Vec<_>>()
         );
+        assert!(d.velocity.is_empty() && d.effort.is_empty());
     }
 }
 
@@ -211,7 +213,7 @@ fn controller_state_matches_cdr_crate() {
     for n in [0u8, 1, 3, 5, 6] {
         let rec = record(n);
         let j = rec.joints();
-        let f = |g: fn(&JointCycle) -> f64| j.iter().map(g).collect::<Vec<_>>();
+        let f = |g: fn(&JointCycle) -> f64| j.iter().map(|x| g(x) as f32).collect::<Vec<_>>();
         let expected = reference(&ControllerState {
             header: header(),
             cycle: rec.cycle,
@@ -220,7 +222,6 @@ fn controller_state_matches_cdr_crate() {
             q_des_rad: f(|x| x.q_des_rad),
             qd_des_rad_s: f(|x| x.qd_des_rad_s),
             qdd_des_rad_s2: f(|x| x.qdd_des_rad_s2),
-            q_meas_rad: f(|x| x.q_meas_rad),
             qd_meas_rad_s: f(|x| x.qd_meas_rad_s),
             qdd_meas_rad_s2: f(|x| x.qdd_meas_rad_s2),
             error_rad: f(|x| x.error_rad),
@@ -242,7 +243,9 @@ fn controller_state_matches_cdr_crate() {
         assert_eq!(w.bytes(), expected.as_slice(), "{n} joints");
         let d = decode::controller_state(w.bytes()).unwrap();
         assert_eq!(d.cycle, rec.cycle);
-        assert_eq!(d.error_rad, f(|x| x.error_rad));
+        let widened = |v: Vec<f32>| v.into_iter().map(f64::from).collect::<Vec<_>>();
+        assert_eq!(d.error_rad, widened(f(|x| x.error_rad)));
+        assert_eq!(d.tde_nm, widened(f(|x| x.tde_nm)));
         assert_eq!(d.consecutive_misses.len(), n as usize);
         assert_eq!(
             d.position_counts,
@@ -271,7 +274,7 @@ fn cycle_timing_matches_cdr_crate() {
     encode::cycle_timing(&mut w, STAMP_NS, &rec);
     assert_eq!(w.bytes(), expected.as_slice());
     let d = decode::cycle_timing(w.bytes()).unwrap();
-    assert_eq!(d.compute_us, 17.321);
+    assert_eq!(d.compute_us, f64::from(17.321f32));
     assert_eq!(d.log_drops_total, u32::MAX);
 }
 

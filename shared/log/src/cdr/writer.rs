@@ -60,6 +60,10 @@ impl CdrWriter {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
+    pub fn f32(&mut self, v: f32) {
+        self.align(4);
+        self.buf.extend_from_slice(&v.to_le_bytes());
+    }
     pub fn f64(&mut self, v: f64) {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
@@ -85,6 +89,13 @@ impl CdrWriter {
         }
     }
 
+    /// A `float32[]` of `len` values produced by `value(i)`, each rounded to the nearest f32.
+    pub fn seq_f32(&mut self, len: usize, mut value: impl FnMut(usize) -> f64) {
+        self.seq_len(len);
+        for i in 0..len {
+            self.f32(value(i) as f32);
+        }
+    }
     /// `builtin_interfaces/Time` from nanoseconds since the Unix epoch.
     pub fn time(&mut self, stamp_ns: u64) {
         let (sec, nanosec) = split_stamp(stamp_ns);
