@@ -107,8 +107,17 @@ fn futex(word: &AtomicU32, op: i32, val: u32, timeout: *const libc::timespec) ->
 impl Doorbell {
     /// The master: open the page a predecessor left (joints already waiting on it keep working)
     /// or create it.
+    ///
+    /// The master holds an exclusive `flock` on its page while it lives, so a page nobody holds
+    /// is a killed master's: those of this user (other prefixes too, older than
+    /// [`STALE_AFTER_S`]) are removed here, as iceoryx2 cleans up dead nodes' files.
     pub fn create(service_prefix: &str) -> Result<Doorbell, String> {
-        Doorbell::map(&path(service_prefix), true)
+        let bell = Doorbell::map(&path(service_prefix), true)?;
+        // SAFETY: our own open descriptor. Not holding it (another master has this prefix) is not
+        // an error here: the status service refuses that master (services::master_status).
+        unsafe { libc::flock(bell.fd, libc::LOCK_EX | libc::LOCK_NB) };
+        remove_stale(std::path::Path::new(shm_access::SHM_DIR), &bell.path);
+        Ok(bell)
     }
 
     /// A joint or a tool: the page must exist and carry this build's layout. An error ending in
@@ -290,6 +299,63 @@ impl Doorbell {
     }
 }
 
+/// A page younger than this is never taken for stale: its master may be between creating it and
+/// locking it.
+pub const STALE_AFTER_S: i64 = 10;
+
+/// Removes this user's doorbell pages in `dir` (except `keep`) that no master holds and that are
+/// older than [`STALE_AFTER_S`]. Returns the paths removed.
+pub fn remove_stale(dir: &std::path::Path, keep: &str) -> Vec<String> {
+    let prefix = shm_access::iceoryx2_file_prefix();
+    let mut removed = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return removed;
+    };
+    let now_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64);
+    // SAFETY: getuid cannot fail.
+    let me = unsafe { libc::getuid() };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        let path = e.path().display().to_string();
+        if !name.starts_with(&prefix) || !name.ends_with(".doorbell") || path == keep {
+            continue;
+        }
+        let Ok(c) = CString::new(path.as_str()) else {
+            continue;
+        };
+        // SAFETY: valid C string.
+        let fd = unsafe {
+            libc::open(
+                c.as_ptr(),
+                libc::O_RDWR | libc::O_NOFOLLOW | libc::O_CLOEXEC,
+            )
+        };
+        if fd < 0 {
+            continue;
+        }
+        // SAFETY: zeroed stats are valid out-values; fd is open; valid path.
+        let (mut st, mut named): (libc::stat, libc::stat) = unsafe { std::mem::zeroed() };
+        let stale = unsafe { libc::fstat(fd, &mut st) } == 0
+            && st.st_uid == me
+            && st.st_mode & libc::S_IFMT == libc::S_IFREG
+            && now_s - st.st_mtime > STALE_AFTER_S
+            && unsafe { libc::flock(fd, libc::LOCK_EX | libc::LOCK_NB) } == 0
+            && unsafe { libc::stat(c.as_ptr(), &mut named) } == 0
+            && named.st_ino == st.st_ino;
+        // SAFETY: valid C string; our own descriptor, closed once (releasing the lock).
+        unsafe {
+            if stale && libc::unlink(c.as_ptr()) == 0 {
+                removed.push(path);
+            }
+            libc::close(fd);
+        }
+    }
+    removed
+}
+
 impl Drop for Doorbell {
     fn drop(&mut self) {
         if self.owner && self.is_current() {
@@ -365,6 +431,46 @@ mod tests {
         assert!(!joint.reply_needs_event());
         master.replies_unpolled();
         assert!(joint.reply_needs_event());
+    }
+
+    #[test]
+    fn a_killed_masters_page_is_removed_a_held_or_young_one_is_not() {
+        let dir = std::path::Path::new(shm_access::SHM_DIR);
+        let old_path = path(&prefix("stale"));
+        let young_path = path(&prefix("young"));
+        for p in [&old_path, &young_path] {
+            std::fs::write(p, vec![0u8; PAGE_LEN]).unwrap();
+        }
+        let held = Doorbell::create(&prefix("held")).unwrap();
+        // Ten minutes old: a killed master's (no lock) and one whose master lives (locked).
+        let old = libc::timespec {
+            tv_sec: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_secs() as libc::time_t
+                - 600,
+            tv_nsec: 0,
+        };
+        for p in [old_path.as_str(), held.path()] {
+            let c = CString::new(p).unwrap();
+            // SAFETY: valid path and times.
+            assert_eq!(
+                unsafe { libc::utimensat(libc::AT_FDCWD, c.as_ptr(), [old, old].as_ptr(), 0) },
+                0
+            );
+        }
+        let removed = remove_stale(dir, "");
+        assert!(removed.contains(&old_path), "{removed:?}");
+        assert!(!std::path::Path::new(&old_path).exists());
+        assert!(
+            std::path::Path::new(&young_path).exists(),
+            "young: its master may be starting"
+        );
+        assert!(
+            std::path::Path::new(held.path()).exists(),
+            "held by a live master"
+        );
+        std::fs::remove_file(&young_path).unwrap();
     }
 
     #[test]
