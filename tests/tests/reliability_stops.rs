@@ -203,8 +203,10 @@ fn launch_with_stdout_closed_early_ends_quietly() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// With `ulimit -n 120` the daemon runs out of descriptors while the joints connect. The start-up
-/// timeout names the cause (EMFILE, RLIMIT_NOFILE) instead of only "identity requested".
+/// With `ulimit -n 100` the daemon runs out of descriptors while the joints connect. The start-up
+/// timeout names the cause (EMFILE, RLIMIT_NOFILE) instead of only "identity requested". (The limit
+/// follows the daemon's descriptor count: 120 sufficed once the doorbell replaced six event
+/// listeners; 90–110 all fail in start-up and name EMFILE, 80 fails spawning a joint.)
 #[test]
 fn start_up_out_of_descriptors_names_emfile() {
     let _serial = serial();
@@ -226,8 +228,8 @@ fn start_up_out_of_descriptors_names_emfile() {
     unsafe {
         cmd.pre_exec(|| {
             let lim = libc::rlimit {
-                rlim_cur: 120,
-                rlim_max: 120,
+                rlim_cur: 100,
+                rlim_max: 100,
             };
             if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
                 return Err(std::io::Error::last_os_error());
@@ -243,7 +245,7 @@ fn start_up_out_of_descriptors_names_emfile() {
         .unwrap_or("")
         .to_string();
     eprintln!(
-        "MEASURED ulimit -n 120: exit {:?}; {line}",
+        "MEASURED ulimit -n 100: exit {:?}; {line}",
         out.status.code()
     );
     assert!(!out.status.success(), "{err}");
