@@ -8,7 +8,10 @@
 //! setpoints instead (`drive.hold_mean_of_setpoints`, default 8): the chatter averages out, while a
 //! smooth command is lagged by (M − 1)/2 periods, a few mN·m on this trajectory. M = 1 is the
 //! plain hold of the last setpoint. Both the emulators' replicas (`replica.rs`) and `sim`'s
-//! in-process legs (`daemon/src/sim/plant.rs`) hold through this one type.
+//! in-process legs (`daemon/src/sim/plant.rs`) hold through this one type. `sim`'s modelled
+//! transport delay (`--torque-delay-us`, the paper's delay study) is not a missing setpoint: the
+//! previous one keeps acting until the delayed one arrives ([`SetpointHold::last_nm`]), as the
+//! delay sweeps (docs/robustness.md) have always modelled it.
 
 use rtmaster_shared::config::{JOINTS_PER_LEG, MAX_HOLD_SETPOINTS};
 
@@ -47,6 +50,14 @@ impl SetpointHold {
         self.recent[self.next] = *torque_nm;
         self.next = (self.next + 1) % CAP;
         self.filled = (self.filled + 1).min(CAP);
+    }
+
+    /// The newest setpoint (0 before any was pushed).
+    pub fn last_nm(&self) -> [f64; N] {
+        if self.filled == 0 {
+            return [0.0; N];
+        }
+        self.recent[(self.next + CAP - 1) % CAP]
     }
 
     /// What the drive applies through a period without a fresh setpoint: the mean of the newest
@@ -110,8 +121,10 @@ mod tests {
         h.push(&[1.0; 3]);
         h.push(&[3.0; 3]);
         assert_eq!(h.held_nm(), [2.0; 3]);
+        assert_eq!(h.last_nm(), [3.0; 3]);
         h.reset();
         assert_eq!(h.held_nm(), [0.0; 3]);
+        assert_eq!(h.last_nm(), [0.0; 3]);
         h.push(&[5.0; 3]);
         assert_eq!(h.held_nm(), [5.0; 3]);
     }

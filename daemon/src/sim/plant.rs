@@ -10,8 +10,8 @@
 //! per leg here gives what lockstep's three give, at a third of the cost. What happens per frame
 //! follows `Joint::on_frame` (joint-emulator/src/joint.rs): INIT resets the leg, a gap of missing
 //! frames is integrated with the torques the drives hold (`joint_emulator::hold`), the new torque
-//! acts from the frame's instant (plus the configured transport delay, the hold applying until
-//! then), a joint whose drive is not enabled is held by its brake.
+//! acts from the frame's instant (plus the configured transport delay, the previous setpoint
+//! acting until then), a joint whose drive is not enabled is held by its brake.
 //!
 //! A frame is taken in when the master sends it and answered at the master's next `receive`, so
 //! between the two the legs stand at t_k, the instant the record of cycle k describes (what the
@@ -155,8 +155,9 @@ impl LegPlant {
         }
         let before = delay_substeps.min(per_period);
         if before > 0 {
-            let held = self.hold.held_nm();
-            self.integrate(integ, &held, before);
+            // The modelled transport delay: the previous setpoint acts until this one arrives.
+            let last = self.hold.last_nm();
+            self.integrate(integ, &last, before);
         }
         self.braked = braked;
         self.integrate(integ, &torque_nm, per_period - before);

@@ -286,9 +286,8 @@ fn sim_over_the_master_equals_the_recorded_tables() {
             }
             "gaps-delay-6s" => {
                 cfg.cycle.duration_s = 6.0;
-                // Recorded when drives held their last setpoint through a gap and until a late
-                // one is in (since then the mean of the last 8 by default,
-                // joint-emulator/src/hold.rs): the record pins that rule.
+                // Recorded when drives held their last setpoint through a gap (since then the mean
+                // of the last 8 by default, joint-emulator/src/hold.rs): the record pins that rule.
                 cfg.drive.hold_mean_of_setpoints = 1;
                 gaps = vec![
                     Gap {
@@ -304,8 +303,6 @@ fn sim_over_the_master_equals_the_recorded_tables() {
             }
             "no-ceiling-delay-diverges" => {
                 cfg.cycle.duration_s = 15.0;
-                // As above: recorded with the last setpoint held until the delayed one is in.
-                cfg.drive.hold_mean_of_setpoints = 1;
                 cfg.controller.st_tdc.gain_ceiling_kgm2 = [0.0; 3];
                 delay_us = 250.0;
             }
