@@ -149,25 +149,37 @@ fn lockstep_over_ethercat_equals_sim_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A namespace to run in and tshark to capture with; says why a capture test is skipped.
+fn can_capture() -> bool {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return false;
+    }
+    if Command::new("tshark").arg("-v").output().is_err() {
+        eprintln!("skipped: tshark not installed (.ci/run installs it)");
+        return false;
+    }
+    true
+}
+
+/// Shell steps around a captured run: start tshark on the master's veth and wait until it
+/// captures; after the run, let the last frames through and stop it.
+const TSHARK_START: &str = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $! > tshark.pid; \
+    for i in $(seq 200); do grep -q Capturing tshark.err && break; sleep 0.05; done";
+const TSHARK_STOP: &str = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
+
 /// Wireshark's own EtherCAT dissector reads the capture of a short run on the test's veth: no
 /// malformed packet; the master sends exactly the commands ethercrab uses to reach OP and cycle;
 /// the addresses and working counters are those of six devices; the LRW outputs carry the
 /// commanded torques of the trace, cycle by cycle.
 #[test]
 fn tshark_decodes_the_wire_as_ethercat() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
-        return;
-    }
-    if Command::new("tshark").arg("-v").output().is_err() {
-        eprintln!("skipped: tshark not installed (.ci/run installs it)");
+    if !can_capture() {
         return;
     }
     let _serial = serial();
     let dir = temp_dir("ecat_tshark");
-    let before = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $! > tshark.pid; \
-        for i in $(seq 200); do grep -q Capturing tshark.err && break; sleep 0.05; done";
-    let after = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
+    let (before, after) = (TSHARK_START, TSHARK_STOP);
     let r = wire_run(&dir, "lockstep", "0.3", "", [before, "true", after]);
     assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
     let cap = dir.join("cap.pcapng");
@@ -335,19 +347,12 @@ fn tshark_decodes_the_wire_as_ethercat() {
 /// never ahead of the truth, however late the joints answer.
 #[test]
 fn realtime_input_reads_echo_only_counters_already_sent() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
-        return;
-    }
-    if Command::new("tshark").arg("-v").output().is_err() {
-        eprintln!("skipped: tshark not installed (.ci/run installs it)");
+    if !can_capture() {
         return;
     }
     let _serial = serial();
     let dir = temp_dir("ecat_lrd");
-    let before = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $! > tshark.pid; \
-        for i in $(seq 200); do grep -q Capturing tshark.err && break; sleep 0.05; done";
-    let after = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
+    let (before, after) = (TSHARK_START, TSHARK_STOP);
     let r = wire_run(
         &dir,
         "realtime",
