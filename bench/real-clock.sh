@@ -3,6 +3,8 @@
 # clock, TDC and ST-TDC alternated (ABAB…), each against its lockstep twin (deterministic, = `sim`).
 # Prints one markdown row per run: RMS after 0.5 s per joint and its ratio to lockstep, quick stops,
 # bus stalls ridden through, deadline misses, exit status. Usage: bench/real-clock.sh [RUNS] [DURATION_S]
+# Extra `launch` arguments for every run (lockstep and realtime) in LAUNCH_ARGS, e.g.
+# LAUNCH_ARGS="--transport ethercat" or LAUNCH_ARGS="--config FILE".
 set -uo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-3}
@@ -10,13 +12,13 @@ duration=${2:-24}
 bin=target/release/rtmaster
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-echo "machine: $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg), $(date -u +%Y-%m-%dT%H:%MZ)"
+echo "launch arguments: ${LAUNCH_ARGS:-(none)}; machine: $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg), $(date -u +%Y-%m-%dT%H:%MZ)"
 for c in tdc st-tdc; do
-  "$bin" launch --clock lockstep --controller "$c" --duration "$duration" --log-dir "$out/logs" >"$out/lockstep-$c.txt" 2>&1
+  "$bin" launch ${LAUNCH_ARGS:-} --clock lockstep --controller "$c" --duration "$duration" --log-dir "$out/logs" >"$out/lockstep-$c.txt" 2>&1
 done
 for i in $(seq 1 "$runs"); do
   for c in tdc st-tdc; do
-    "$bin" launch --controller "$c" --duration "$duration" --log-dir "$out/logs" >"$out/rt-$c-$i.txt" 2>"$out/rt-$c-$i.err"
+    "$bin" launch ${LAUNCH_ARGS:-} --controller "$c" --duration "$duration" --log-dir "$out/logs" >"$out/rt-$c-$i.txt" 2>"$out/rt-$c-$i.err"
     echo $? >"$out/rt-$c-$i.rc"
   done
 done

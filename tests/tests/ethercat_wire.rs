@@ -25,10 +25,16 @@ struct WireRun {
 /// One run: segment, joints, master on m0/s0. `before` is shell run before the master starts
 /// (e.g. start a capture), `during` in the background while it runs (a fault), `after` once it
 /// ended.
-fn wire_run(
+fn wire_run(dir: &Path, clock: &str, duration: &str, seg_args: &str, hooks: [&str; 3]) -> WireRun {
+    wire_run_with(dir, clock, duration, "", seg_args, hooks)
+}
+
+/// [`wire_run`] with `run_args` added to the master's command line.
+fn wire_run_with(
     dir: &Path,
     clock: &str,
     duration: &str,
+    run_args: &str,
     seg_args: &str,
     [before, during, after]: [&str; 3],
 ) -> WireRun {
@@ -54,7 +60,7 @@ for i in $(seq 400); do [ "$(cat *_pitch.err | grep -c ': ready')" = 6 ] && brea
 ( {during} ) &
 DURING=$!
 {rt} run --transport ethercat --interface m0 --prefix {prefix}m --clock {clock} --duration {duration} \
-    --controller st-tdc --csv trace.csv --log-dir runs > run.out 2> run.err
+    --controller st-tdc --csv trace.csv --log-dir runs {run_args} > run.out 2> run.err
 RC=$?
 wait $DURING
 {after}
@@ -84,6 +90,11 @@ exit $RC
 }
 
 fn sim_trace(dir: &Path, duration: &str) -> String {
+    sim_trace_with(dir, duration, &[])
+}
+
+/// [`sim_trace`] with `args` added to `sim`'s command line.
+fn sim_trace_with(dir: &Path, duration: &str, args: &[&str]) -> String {
     let csv = dir.join("sim.csv");
     let st = Command::new(rtmaster_bin())
         .args([
@@ -96,6 +107,7 @@ fn sim_trace(dir: &Path, duration: &str) -> String {
             "--csv",
         ])
         .arg(&csv)
+        .args(args)
         .output()
         .expect("sim");
     assert!(
@@ -146,6 +158,46 @@ fn lockstep_over_ethercat_equals_sim_bit_for_bit() {
         "every LRW WKC complete: {ecat}"
     );
     assert!(ecat.contains("late or unknown 0"), "{ecat}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A stall of the master over the wire (lockstep `--inject-stall`: 8 deadlines skipped) equals
+/// `sim --inject-gap` bit for bit: the segment hands the joints the master's cycle, read from
+/// the cycle counter (0x2001), so their physics holds through the 8 periods the master skipped
+/// instead of taking the next frame as the next period (which put every joint's time a period
+/// behind the master's grid per skipped deadline, and cost realtime runs up to 2.6× their RMS).
+#[test]
+fn a_lockstep_stall_over_ethercat_equals_the_sim_gap() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("ecat_lockstep_gap");
+    let r = wire_run_with(
+        &dir,
+        "lockstep",
+        "0.6",
+        "--inject-stall 300:8.5",
+        "",
+        ["true"; 3],
+    );
+    assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
+    assert!(r.stdout.contains("missed deadlines 8"), "{}", r.stdout);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(
+        trace.lines().count(),
+        601 - 8,
+        "header + 600 control cycles − the gap"
+    );
+    assert!(
+        !trace.contains(",300,") && trace.contains(",308,"),
+        "the gap is 300..=307"
+    );
+    assert!(
+        trace == sim_trace_with(&dir, "0.6", &["--inject-gap", "300:8"]),
+        "lockstep over EtherCAT with a stall differs from sim with the gap"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -22,7 +22,7 @@ use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
 use rtmaster_ethercat::esc::{AlOwner, Esc, LinePosition};
 use rtmaster_ethercat::line::Line;
-use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN};
+use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, INPUT_LEN};
 use rtmaster_ethercat::pdu::{MAX_FRAME, Wire};
 use rtmaster_ethercat::raw::RawSocket;
 use rtmaster_ethercat::regs;
@@ -92,7 +92,11 @@ struct Segment {
     n: usize,
     legs: usize,
     id: u64,
+    /// The frame cycle last published to the joints, and the one before it.
     cycle: u64,
+    prev_cycle: u64,
+    /// The master's cycle counter (0x2001) in the outputs last published (None: none yet).
+    last_counter: Option<u16>,
     period_ns: u64,
     lockstep: bool,
     hold_ns: u64,
@@ -126,7 +130,8 @@ fn parse_silent(s: &str, n: usize) -> Result<(usize, u64, u64), String> {
 
 impl Segment {
     fn publish(&mut self) {
-        self.cycle += 1;
+        self.prev_cycle = self.cycle;
+        self.cycle += self.master_cycles_since_last_publish();
         let now = monotonic_ns();
         let sync = if self.lockstep {
             self.cycle * self.period_ns
@@ -167,6 +172,29 @@ impl Segment {
             self.ports.send_frame(leg, &f);
         }
         self.al_pending_since = None;
+    }
+
+    /// How far the frame cycle advances at this publish: the master cycles that passed since the
+    /// last one, from the cycle counter (0x2001) its outputs carry. A drive's physics must see
+    /// the periods the master skipped (a stall, `skip` in `master/cycle.rs`) as a gap it holds
+    /// through (`joint-emulator/src/joint.rs`, as on the iceoryx2 bus), not as one period: else
+    /// the joint's time falls behind the master's grid by a period at every skipped deadline, and
+    /// every sample after it is labelled a period late. At least 1 (a publish with the same
+    /// outputs, e.g. an AL request forwarded in start-up, is a frame of its own).
+    fn master_cycles_since_last_publish(&mut self) -> u64 {
+        let counter = self.line.escs[..self.n]
+            .iter()
+            .filter_map(|e| e.outputs().map(CstOutputs::read))
+            .map(|o| o.cycle_counter)
+            .find(|&c| c != 0);
+        let advance = match (self.last_counter, counter) {
+            (Some(from), Some(to)) => pdo::counter_advance(from, to).max(1),
+            _ => 1,
+        };
+        if counter.is_some() {
+            self.last_counter = counter;
+        }
+        advance
     }
 
     /// Every joint reply waiting: into its ESC.
@@ -210,7 +238,7 @@ impl Segment {
             } else {
                 self.hold_ns
             };
-        let prev = self.cycle - 1;
+        let prev = self.prev_cycle;
         loop {
             self.take_replies();
             let waiting =
@@ -373,6 +401,8 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         period_ns: cfg.cycle.period_ns,
         lockstep: args.lockstep,
         hold_ns: args.pdi_wait_us * 1000,
+        prev_cycle: 0,
+        last_counter: None,
         answered: [None; MAX_JOINTS],
         counters: [[0; MAX_JOINTS]; ECHO_RING],
         al_pending_since: None,

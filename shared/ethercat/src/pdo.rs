@@ -97,6 +97,13 @@ pub fn cycle_counter(k: u64) -> u16 {
     (k % COUNTER_SPAN) as u16 + 1
 }
 
+/// How many master cycles lie between two [`cycle_counter`] values (`from` sent first): 1 for
+/// consecutive cycles, more after the master skipped deadlines, 0 for the same cycle. Meaningful
+/// while fewer than 65 535 cycles pass between them.
+pub fn counter_advance(from: u16, to: u16) -> u64 {
+    (u64::from(to) + COUNTER_SPAN - u64::from(from)) % COUNTER_SPAN
+}
+
 /// The master's cycle (at most `newest`, the last one sent) whose [`cycle_counter`] a drive
 /// echoes; None for 0 (no answer yet) or a counter from before cycle 0. An echo older than 65535
 /// cycles is taken for a recent one: a drive that silent was lost long before.
@@ -202,5 +209,18 @@ mod tests {
         assert_eq!(echoed_cycle(0, 10), None, "0: no answer yet");
         // Counter 5 is cycle 4; at newest 2 it would be from before cycle 0.
         assert_eq!(echoed_cycle(cycle_counter(4), 2), None);
+    }
+
+    #[test]
+    fn the_counter_advance_is_the_number_of_cycles_between() {
+        for k in [0u64, 1, 65_533, 65_534, 65_535, 1 << 40] {
+            for d in [0u64, 1, 2, 50, 2_000, 65_534] {
+                assert_eq!(
+                    counter_advance(cycle_counter(k), cycle_counter(k + d)),
+                    d,
+                    "k {k}, d {d}"
+                );
+            }
+        }
     }
 }
