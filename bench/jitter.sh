@@ -46,7 +46,9 @@ realtime_value() { # KEY FILE
 CONFIG_1KHZ="$BENCH/configs/six-joints-1khz.toml"
 PRIO=$(realtime_value master_priority "$CONFIG_1KHZ")
 RT_CPU=$(realtime_value master_cpu "$CONFIG_1KHZ")
-LOAD_CPU=$(realtime_value emulator_cpu "$CONFIG_1KHZ")
+# "The other core loaded": a CPU other than the master's, whichever CPU the emulators use (with
+# `realtime.emulator_cpu` = master_cpu the emulators share the master's CPU and the load must not).
+LOAD_CPU=$(awk -v rt="$RT_CPU" -v n="$(nproc)" 'BEGIN { for (c = 0; c < n; c++) if (c != rt) { print c; exit } print rt }')
 
 need() { command -v "$1" >/dev/null || { echo "jitter.sh: $1 not found ($2)" >&2; exit 1; }; }
 need python3 "apt-get install python3"
