@@ -20,6 +20,8 @@ struct WireRun {
     stdout: String,
     stderr: String,
     ok: bool,
+    /// The master's exit status (the script exits with it).
+    code: Option<i32>,
 }
 
 /// One run: segment, joints, master on m0/s0. `before` is shell run before the master starts
@@ -86,6 +88,7 @@ exit $RC
             String::from_utf8_lossy(&out.stderr)
         ),
         ok: out.status.success(),
+        code: out.status.code(),
     }
 }
 
@@ -199,6 +202,141 @@ fn a_lockstep_stall_over_ethercat_equals_the_sim_gap() {
         "lockstep over EtherCAT with a stall differs from sim with the gap"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A realtime run over the wire as `launch --transport ethercat` runs it (segment on the fly),
+/// with a fault: `seg_args` injects it in the segment, `during` runs beside the master.
+fn realtime_fault_run(name: &str, duration: &str, seg_args: &str, during: &str) -> WireRun {
+    let dir = temp_dir(name);
+    let r = wire_run(
+        &dir,
+        "realtime",
+        duration,
+        &format!("--pdi-wait-us 0 {seg_args}"),
+        ["true", during, "true"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+/// The count of `kind` in the summary's `events:` line (`3 joint lost, 2 recovered, …`).
+fn event_count(stdout: &str, kind: &str) -> u64 {
+    let events = stdout
+        .lines()
+        .find(|l| l.starts_with("events:"))
+        .unwrap_or_else(|| panic!("no events line:\n{stdout}"));
+    events
+        .trim_start_matches("events:")
+        .split(',')
+        .find_map(|part| part.trim().strip_suffix(kind)?.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no {kind:?} in {events:?}"))
+}
+
+/// Issue 18.6, an ESC that stops answering (`--inject-silent`: joint 2's ESC passes 100 frames
+/// untouched): after `bus.lost_after_silence_ms` (50 ms) the joint is lost, the others
+/// quick-stop, and it recovers when its ESC answers again; the run completes, exit 5 (control
+/// interrupted), as for a silent joint on the iceoryx2 bus.
+#[test]
+fn an_esc_that_stops_answering_is_lost_the_others_quick_stop_and_it_recovers() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let r = realtime_fault_run("ecat_silent", "5", "--inject-silent 2:2500:100", "true");
+    let all = format!("{}\n{}", r.stdout, r.stderr);
+    assert_eq!(r.code, Some(5), "{all}");
+    assert!(event_count(&r.stdout, "joint lost") >= 1, "{all}");
+    assert!(event_count(&r.stdout, "recovered") >= 1, "{all}");
+    assert!(event_count(&r.stdout, "quick stops") >= 1, "{all}");
+    assert!(
+        r.stdout.contains("r_ankle_pitch"),
+        "the lost joint is named: {all}"
+    );
+}
+
+/// Issue 18.6, a frame corrupted in flight (`--inject-corrupt`: the reply to one process-data
+/// frame leaves with a broken EtherCAT header): the master drops it, counts it, misses that
+/// cycle's replies and rides through; no joint is lost and the run exits 0.
+#[test]
+fn a_frame_corrupted_in_flight_is_ridden_through() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let r = realtime_fault_run("ecat_corrupt", "3", "--inject-corrupt 1500", "true");
+    let all = format!("{}\n{}", r.stdout, r.stderr);
+    assert_eq!(event_count(&r.stdout, "joint lost"), 0, "{all}");
+    assert_eq!(event_count(&r.stdout, "quick stops"), 0, "{all}");
+    assert_eq!(r.code, Some(0), "{all}");
+}
+
+/// Issue 18.6, the cable pulled for 50 ms (the segment's veth taken down and up again): every
+/// joint falls silent together, which is one whole-bus `BusStall`, and all come back; exit 0 if
+/// the silence stayed within the loss budget (50 ms), else 5 with every joint recovered, as a
+/// stall of the iceoryx2 bus. Never a joint left lost, a drive fault or a failed run.
+#[test]
+fn pulling_the_cable_for_50_ms_is_a_bus_stall_ridden_through_or_recovered() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let r = realtime_fault_run(
+        "ecat_cable",
+        "5",
+        "",
+        "sleep 2.5; ip link set s0 down; sleep 0.05; ip link set s0 up",
+    );
+    let all = format!("{}\n{}", r.stdout, r.stderr);
+    assert!(matches!(r.code, Some(0) | Some(5)), "{all}");
+    assert!(
+        all.contains("BusStall") || all.contains("bus stall"),
+        "{all}"
+    );
+    // A silence past the budget is one whole-bus loss (`BusStall … all lost`), not six
+    // `JointLost`s; every joint must then come back.
+    let lost = event_count(&r.stdout, "joint lost")
+        + r.stdout.matches("all lost").count() as u64 * joint_names().len() as u64;
+    assert_eq!(
+        event_count(&r.stdout, "recovered"),
+        lost,
+        "every joint lost came back: {all}"
+    );
+}
+
+/// Issue 18.6, the cable pulled for 2 s: the whole bus is lost after the loss budget, every
+/// drive's watchdog (`drive.watchdog_ms`) drops it to SAFE-OP with an error; on link-up the master
+/// reads the AL status codes, acknowledges and walks every drive back to OP, and all six recover.
+/// Exit 5: the trajectory completed, control interrupted.
+#[test]
+fn pulling_the_cable_for_2_s_is_a_loss_the_drives_fault_and_all_are_walked_back() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let r = realtime_fault_run(
+        "ecat_cable_2s",
+        "7",
+        "",
+        "sleep 2; ip link set s0 down; sleep 2; ip link set s0 up",
+    );
+    let all = format!("{}\n{}", r.stdout, r.stderr);
+    assert_eq!(r.code, Some(5), "{all}");
+    assert!(r.stdout.contains("all lost"), "one whole-bus loss: {all}");
+    assert!(
+        event_count(&r.stdout, "recovered") >= joint_names().len() as u64,
+        "every joint came back: {all}"
+    );
+    for j in 0..joint_names().len() {
+        assert!(
+            r.stdout
+                .contains(&format!("kind=DriveFault joint={j} value=0 value2=33072")),
+            "joint {j}'s drive reported its watchdog (error code 0x8130): {all}"
+        );
+    }
 }
 
 /// A namespace to run in and tshark to capture with; says why a capture test is skipped.

@@ -91,6 +91,8 @@ pub struct EthercatBus<'a, W: Wire + 'static> {
     lockstep: bool,
     period_ns: u64,
     lockstep_timeout_ns: u64,
+    /// When this cycle's [`Transport::receive`] began (the input read at the cycle's start).
+    read_started_ns: u64,
     addresses: [u16; MAX_JOINTS],
     verdict: [u8; MAX_JOINTS],
     /// The AL control value last written to each SubDevice (None: not yet / write failed).
@@ -233,6 +235,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             legs: cfg.legs.len(),
             lockstep: clock == ClockMode::Lockstep,
             period_ns: cfg.cycle.period_ns,
+            read_started_ns: 0,
             lockstep_timeout_ns: u64::from(cfg.bus.lockstep_reply_timeout_ms) * 1_000_000,
             addresses,
             verdict,
@@ -247,11 +250,17 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         })
     }
 
+    /// How long the cycle's exchange may wait for its frame. In realtime, 3/4 of a period, but
+    /// never past 9/10 of the period after this cycle's input read began (and at least 1/10 of a
+    /// period): with the cable out, both the input read (up to 3/5) and the exchange time out in
+    /// every cycle, and their sum must leave the loop its period, or every cycle misses its
+    /// deadline for as long as the wire is down (test
+    /// `pulling_the_cable_for_2_s_is_a_loss_the_drives_fault_and_all_are_walked_back`).
     fn deadline(&self, now: u64) -> u64 {
         if self.lockstep {
             now + self.lockstep_timeout_ns
         } else {
-            now + self.period_ns * 3 / 4
+            realtime_exchange_deadline(now, self.read_started_ns, self.period_ns)
         }
     }
 
@@ -492,6 +501,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
 
 impl<W: Wire + 'static> Transport for EthercatBus<'_, W> {
     fn receive(&mut self, master_id: u64, newest: &mut [Option<JointReply>]) {
+        self.read_started_ns = monotonic_ns();
         if !self.lockstep {
             self.refresh_inputs();
         }
@@ -566,4 +576,43 @@ pub fn run(p: &RunParams, board: &Board, sink: &mut dyn LogSink) -> RtOutcome {
     };
     board.bus_ready.store(true, Relaxed);
     cycle::run_on(p, board, sink, bus)
+}
+
+/// [`EthercatBus::deadline`] on the realtime clock, for an exchange starting at `now` in a cycle
+/// whose input read began at `read_started_ns`.
+fn realtime_exchange_deadline(now: u64, read_started_ns: u64, period_ns: u64) -> u64 {
+    (now + period_ns * 3 / 4)
+        .min(read_started_ns + period_ns * 9 / 10)
+        .max(now + period_ns / 10)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: u64 = 1_000_000;
+
+    #[test]
+    fn the_exchange_waits_three_quarters_of_a_period_when_the_read_was_quick() {
+        let read = 5 * P;
+        let now = read + 30_000;
+        assert_eq!(realtime_exchange_deadline(now, read, P), now + 3 * P / 4);
+    }
+
+    #[test]
+    fn with_the_cable_out_read_and_exchange_together_stay_within_the_period() {
+        // The input read timed out at 3/5 of the period (`refresh_inputs`), the controller ran.
+        let read = 5 * P;
+        let now = read + 3 * P / 5 + 10_000;
+        let d = realtime_exchange_deadline(now, read, P);
+        assert_eq!(d, read + 9 * P / 10);
+        assert!(d - read < P, "the next cycle's deadline is not passed");
+    }
+
+    #[test]
+    fn a_late_exchange_still_gets_a_tenth_of_a_period() {
+        let read = 5 * P;
+        let now = read + 95 * P / 100;
+        assert_eq!(realtime_exchange_deadline(now, read, P), now + P / 10);
+    }
 }
