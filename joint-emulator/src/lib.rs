@@ -116,8 +116,9 @@ pub const LAUNCH_PID_ENV: &str = "RTMASTER_LAUNCH_PID";
 /// and exec in `launch`: that would need a `pre_exec` closure, which makes `launch` fork while its
 /// RT thread runs (see `children.rs`). If `launch` died before this point, nobody would stop us:
 /// refuse to start. (Behind an `--emulator` wrapper, the parent is the wrapper; `launch` signals
-/// the wrapper's whole process group.)
-fn stop_with_launch() -> Result<(), String> {
+/// the wrapper's whole process group.) `what` names the process in the refusal; `rtmaster
+/// esc-segment` uses this too.
+pub fn stop_with_launch(what: &str) -> Result<(), String> {
     let Ok(v) = std::env::var(LAUNCH_PID_ENV) else {
         return Ok(());
     };
@@ -136,14 +137,14 @@ fn stop_with_launch() -> Result<(), String> {
         || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
     if !alive {
         return Err(format!(
-            "rtmaster launch (pid {pid}, {LAUNCH_PID_ENV}) is gone: nobody would stop this emulator"
+            "rtmaster launch (pid {pid}, {LAUNCH_PID_ENV}) is gone: nobody would stop this {what}"
         ));
     }
     Ok(())
 }
 
 fn run(args: Args) -> Result<(), String> {
-    stop_with_launch()?;
+    stop_with_launch("emulator")?;
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(p) = &args.prefix {
         // The rule of `bus.service_prefix`, naming `--prefix` and the value.

@@ -339,6 +339,35 @@ fn pulling_the_cable_for_2_s_is_a_loss_the_drives_fault_and_all_are_walked_back(
     }
 }
 
+/// Drives without the echo pair (their default PDOs are 0x1601/0x1A01, as a real CiA 402
+/// drive's): the master reads that over CoE, labels inputs by the cycle contract, and lockstep
+/// still equals `sim` bit for bit (the segment's hold mode makes the contract true).
+#[test]
+fn lockstep_without_the_echo_equals_sim_bit_for_bit() {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("ecat_no_echo");
+    let r = wire_run(&dir, "lockstep", "0.3", "--no-echo", ["true"; 3]);
+    assert!(r.ok, "run failed:\n{}\n{}", r.stdout, r.stderr);
+    let said = r
+        .stderr
+        .lines()
+        .filter(|l| {
+            l.contains("PDOs [1601] / [1A01], no echo 0x2001/0x2002: inputs labelled by the cycle contract")
+        })
+        .count();
+    assert_eq!(said, joint_names().len(), "{}", r.stderr);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert!(
+        trace == sim_trace(&dir, "0.3"),
+        "lockstep over EtherCAT without the echo differs from sim"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A namespace to run in and tshark to capture with; says why a capture test is skipped.
 fn can_capture() -> bool {
     if !netns_available() {
@@ -359,7 +388,8 @@ const TSHARK_START: &str = "tshark -i m0 -w cap.pcapng -q 2> tshark.err & echo $
 const TSHARK_STOP: &str = "sleep 0.3; kill -INT $(cat tshark.pid); wait $(cat tshark.pid)";
 
 /// Wireshark's own EtherCAT dissector reads the capture of a short run on the test's veth: no
-/// malformed packet; the master sends exactly the commands ethercrab uses to reach OP and cycle;
+/// malformed packet; the CoE start-up is well-formed and complete (`check_coe_start_up`); the
+/// master sends exactly the commands ethercrab uses to reach OP and cycle;
 /// the addresses and working counters are those of six devices; the LRW outputs carry the
 /// commanded torques of the trace, cycle by cycle.
 #[test]
@@ -388,6 +418,7 @@ fn tshark_decodes_the_wire_as_ethercat() {
         malformed.trim().is_empty(),
         "malformed packets:\n{malformed}"
     );
+    check_coe_start_up(&tshark);
     let rows = tshark(&[
         "-Y",
         "ecat",
@@ -529,6 +560,89 @@ fn tshark_decodes_the_wire_as_ethercat() {
         lrw_outputs.len()
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The CoE start-up as Wireshark's mailbox dissector reads it: no malformed CoE data and no
+/// SDO abort; every SDO request the master wrote into a receive mailbox (FPWR) has its response
+/// read from the send mailbox (FPRD, working counter 1) with the same index and subindex; each
+/// device was asked for its identity 0x1018:01-04, its PDO assignment 0x1C12/0x1C13, the
+/// mappings 0x1600/0x1A00 and its name 0x1008; and 0x1018:01 answers the configured vendor.
+fn check_coe_start_up(tshark: &dyn Fn(&[&str]) -> String) {
+    let invalid = tshark(&[
+        "-Y",
+        "ecat_mailbox.coe.invalid || ecat_mailbox.coe.abortcode",
+    ]);
+    assert!(
+        invalid.trim().is_empty(),
+        "malformed CoE or aborts:\n{invalid}"
+    );
+    let rows = tshark(&[
+        "-Y",
+        "ecat_mailbox.coe",
+        "-T",
+        "fields",
+        "-E",
+        "aggregator=;",
+        "-e",
+        "eth.src",
+        "-e",
+        "ecat.cmd",
+        "-e",
+        "ecat.adp",
+        "-e",
+        "ecat_mailbox.coe.sdoidx",
+        "-e",
+        "ecat_mailbox.coe.sdosub",
+        "-e",
+        "ecat_mailbox.coe.sdodata",
+    ]);
+    let num = |s: &str| match s.strip_prefix("0x") {
+        Some(h) => u64::from_str_radix(h, 16).unwrap_or(u64::MAX),
+        None => s.parse().unwrap_or(u64::MAX),
+    };
+    let n = joint_names().len() as u64;
+    let mut requests = std::collections::BTreeMap::<(u64, u64, u64), u32>::new();
+    let mut responses = std::collections::BTreeMap::<(u64, u64, u64), u32>::new();
+    let mut vendors = 0;
+    for line in rows.lines() {
+        let f: Vec<&str> = line.split('\t').collect();
+        let first = |i: usize| {
+            f.get(i)
+                .and_then(|s| s.split(';').next())
+                .map_or(u64::MAX, num)
+        };
+        let (cmd, station, index, sub) = (first(1), first(2), first(3), first(4));
+        let key = (station, index, sub);
+        match (f[0] == "10:10:10:10:10:10", cmd) {
+            (true, 5) => *requests.entry(key).or_default() += 1,
+            (false, 4) => {
+                *responses.entry(key).or_default() += 1;
+                if (index, sub) == (0x1018, 1) {
+                    assert_eq!(first(5), 0x0052_4D54, "0x1018:01 vendor: {line}");
+                    vendors += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(requests, responses, "every SDO request answered, in kind");
+    assert_eq!(vendors, n, "one identity read per device");
+    for station in 0x1000..0x1000 + n {
+        for (index, sub) in [
+            (0x1018, 1),
+            (0x1018, 4),
+            (0x1C12, 1),
+            (0x1C13, 1),
+            (0x1600, 1),
+            (0x1A00, 7),
+            (0x1008, 0),
+        ] {
+            assert!(
+                requests.contains_key(&(station, index, sub)),
+                "station 0x{station:04X} was not asked for 0x{index:04X}:{sub}: {requests:?}"
+            );
+        }
+    }
 }
 
 /// Realtime, segment on the fly (as `launch` runs it): Wireshark reads the input reads (`LRD`) the

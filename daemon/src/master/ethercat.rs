@@ -2,9 +2,12 @@
 //! (docs/ethercat.md).
 //!
 //! Start-up (before the loop, on the RT thread): ethercrab's `init_single_group` (count, station
-//! addresses, SII), the SII identity of every SubDevice checked against the configuration
-//! (vendor, product, revision, serial, name: `rtmaster_ethercat::device`), then
-//! `into_pre_op_pdi`: SyncManagers and FMMUs sized from the SII TxPDO/RxPDO categories. From there
+//! addresses, SII, mailbox SyncManagers), the SII identity of every SubDevice checked against the
+//! configuration (vendor, product, revision, serial, name: `rtmaster_ethercat::device`), then in
+//! PRE-OP over CoE (`rtmaster_ethercat::setup`): the identity object 0x1018 checked too, the PDO
+//! assignment 0x1C12/0x1C13 read back and each PDO's mapping, which gives the joint's process-data
+//! layout (`PdoLayout`: with or without the echo pair); then `into_pre_op_pdi`: SyncManagers and
+//! FMMUs sized by ethercrab from the same SDOs (from the SII for a device without CoE). From there
 //! the loop walks each joint's AL state as on the iceoryx2 bus (INIT with acknowledge, PRE-OP,
 //! SAFE-OP, OP): every change of a joint's requested state is one `FPWR 0x0120`.
 //!
@@ -34,16 +37,18 @@ use ethercrab::{
 };
 use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
-use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
+use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, MAX_PD_BYTES, PdoLayout};
 use rtmaster_ethercat::pdu::{Pump, Wire, run_until};
 use rtmaster_ethercat::raw::RawSocket;
 use rtmaster_ethercat::regs;
+use rtmaster_ethercat::setup::{self, Assignment, SetupError};
+use rtmaster_ethercat::sii::SiiIdentity;
 use rtmaster_shared::bus::{AL_ERROR_FLAG, ClockMode, JointReply, LegFrame, TxPdo};
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG, MAX_JOINTS, MAX_LEGS};
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;
 
-const MAX_PDI: usize = MAX_JOINTS * (INPUT_LEN + OUTPUT_LEN);
+const MAX_PDI: usize = MAX_JOINTS * 2 * MAX_PD_BYTES;
 /// ethercrab's group capacity: a power of two (its `FnvIndexMap`), at least `MAX_JOINTS`.
 const MAX_SUBDEVICES: usize = MAX_JOINTS.next_power_of_two();
 /// Frames in flight at most (ethercrab: a power of two).
@@ -94,6 +99,11 @@ pub struct EthercatBus<'a, W: Wire + 'static> {
     /// When this cycle's [`Transport::receive`] began (the input read at the cycle's start).
     read_started_ns: u64,
     addresses: [u16; MAX_JOINTS],
+    /// Each joint's process-data layout (from its PDO mapping) and where its inputs start in
+    /// the image's input half; the input half's length.
+    layouts: [PdoLayout; MAX_JOINTS],
+    input_at: [usize; MAX_JOINTS],
+    inputs_len: usize,
     verdict: [u8; MAX_JOINTS],
     /// The AL control value last written to each SubDevice (None: not yet / write failed).
     al_written: [Option<u8>; MAX_JOINTS],
@@ -122,6 +132,30 @@ fn state_code(s: SubDeviceState) -> u8 {
 
 /// A refusal of the bus as the configuration describes it (exit status 4, start-up failed).
 pub struct StartupError(pub String);
+
+/// The first identity field `got` (from `source`: the SII or CoE 0x1018) differs in from the
+/// configuration's, as a message naming the joint, the field and both values.
+fn identity_mismatch(
+    name: &str,
+    source: &str,
+    at: &str,
+    got: SiiIdentity,
+    want: SiiIdentity,
+) -> Option<String> {
+    [
+        ("vendor_id", got.vendor_id, want.vendor_id),
+        ("product_code", got.product_code, want.product_code),
+        ("revision", got.revision, want.revision),
+        ("serial", got.serial, want.serial),
+    ]
+    .iter()
+    .find(|(_, g, w)| g != w)
+    .map(|(f, g, w)| {
+        format!(
+            "joint {name}: {source} {f} is 0x{g:08X} on {at} but 0x{w:08X} in the configuration"
+        )
+    })
+}
 
 impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
     /// ethercrab's start-up on `wire`; identities are checked and entered on `board` (a mismatch
@@ -170,36 +204,56 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         }
         let mut addresses = [0u16; MAX_JOINTS];
         let mut verdict = [identity::UNKNOWN; MAX_JOINTS];
+        let mut coe_layout: [Option<PdoLayout>; MAX_JOINTS] = [None; MAX_JOINTS];
         for (j, sd) in group.iter(md).enumerate() {
             addresses[j] = sd.configured_address();
             let got = sd.identity();
             let name = cfg.joint_names().nth(j).unwrap_or("?");
             let want = device::expected_identity(cfg, j).expect("joint in configuration");
-            let fields = [
-                ("vendor_id", got.vendor_id, want.vendor_id),
-                ("product_code", got.product_id, want.product_code),
-                ("revision", got.revision, want.revision),
-                ("serial", got.serial, want.serial),
-            ];
-            let mismatch = fields
-                .iter()
-                .find(|(_, g, w)| g != w)
-                .map(|(f, g, w)| {
-                    format!(
-                        "joint {name}: SII {f} is 0x{g:08X} on SubDevice {j} (0x{:04X}) but \
-                         0x{w:08X} in the configuration",
-                        sd.configured_address()
-                    )
-                })
-                .or_else(|| {
-                    (sd.name() != name).then(|| {
-                        format!(
-                            "joint {name}: SubDevice {j} (0x{:04X}) is named {:?} in its SII",
-                            sd.configured_address(),
-                            sd.name()
-                        )
-                    })
-                });
+            let at = format!("SubDevice {j} (0x{:04X})", sd.configured_address());
+            let sii = SiiIdentity {
+                vendor_id: got.vendor_id,
+                product_code: got.product_id,
+                revision: got.revision,
+                serial: got.serial,
+            };
+            let mut mismatch = identity_mismatch(name, "SII", &at, sii, want).or_else(|| {
+                (sd.name() != name)
+                    .then(|| format!("joint {name}: {at} is named {:?} in its SII", sd.name()))
+            });
+            // PRE-OP over CoE: the identity object, the PDO assignment and mapping.
+            let coe = run_until(
+                &mut pump,
+                setup::configure(&sd, Assignment::default()),
+                deadline,
+            )
+            .ok_or_else(|| fail(format!("joint {name}: CoE start-up timed out")))?;
+            match coe {
+                Ok(c) => {
+                    mismatch = mismatch
+                        .or_else(|| identity_mismatch(name, "CoE 0x1018", &at, c.identity, want));
+                    eprintln!(
+                        "rtmaster: ethercat: joint {name} = {at} {:?}: PDOs {:04X?} / {:04X?}, \
+                         {}{}",
+                        c.device_name,
+                        c.rx_pdos,
+                        c.tx_pdos,
+                        if c.layout.has_echo() {
+                            "inputs labelled by their echo 0x2002"
+                        } else {
+                            "no echo 0x2001/0x2002: inputs labelled by the cycle contract"
+                        },
+                        if c.mode_by_sdo {
+                            ", 0x6060 = 10 over SDO"
+                        } else {
+                            ""
+                        }
+                    );
+                    coe_layout[j] = Some(c.layout);
+                }
+                Err(SetupError::NoMailbox) => {}
+                Err(SetupError::Failed(e)) => return Err(fail(format!("joint {name}: {e}"))),
+            }
             verdict[j] = match mismatch {
                 None => identity::OK,
                 Some(msg) => {
@@ -217,14 +271,33 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         let group = run_until(&mut pump, group.into_pre_op_pdi(md), deadline)
             .ok_or_else(|| fail("PDI configuration timed out".into()))?
             .map_err(|e| fail(format!("PDI configuration failed: {e}")))?;
+        let mut layouts = [PdoLayout::default(); MAX_JOINTS];
+        let mut input_at = [0usize; MAX_JOINTS];
+        let mut inputs_len = 0;
         for (j, sd) in group.iter(md).enumerate() {
             let (i, o) = (sd.inputs_raw().len(), sd.outputs_raw().len());
-            if (i, o) != (INPUT_LEN, OUTPUT_LEN) {
-                return Err(fail(format!(
-                    "SubDevice {j} maps {i} input and {o} output bytes; the CST layout needs \
-                     {INPUT_LEN} and {OUTPUT_LEN} (docs/ethercat.md, \"PDO layout\")"
-                )));
-            }
+            let layout = match coe_layout[j] {
+                Some(l) if (l.input_len, l.output_len) == (i, o) => l,
+                Some(l) => {
+                    return Err(fail(format!(
+                        "SubDevice {j} maps {i} input and {o} output bytes; its PDO mapping \
+                         over CoE says {} and {}",
+                        l.input_len, l.output_len
+                    )));
+                }
+                None => setup::layout_from_sizes(i, o).ok_or_else(|| {
+                    let (rt, cst) = (PdoLayout::rtmaster(), PdoLayout::cst());
+                    fail(format!(
+                        "SubDevice {j} maps {i} input and {o} output bytes and has no CoE to say \
+                         how; without CoE the master knows the CST layouts of {} and {} or {} \
+                         and {} bytes (docs/ethercat.md, \"PDO layout\")",
+                        rt.input_len, rt.output_len, cst.input_len, cst.output_len
+                    ))
+                })?,
+            };
+            layouts[j] = layout;
+            input_at[j] = inputs_len;
+            inputs_len += i;
         }
         Ok(EthercatBus {
             md,
@@ -238,6 +311,9 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             read_started_ns: 0,
             lockstep_timeout_ns: u64::from(cfg.bus.lockstep_reply_timeout_ms) * 1_000_000,
             addresses,
+            layouts,
+            input_at,
+            inputs_len,
             verdict,
             al_written: [None; MAX_JOINTS],
             al_error: [false; MAX_JOINTS],
@@ -314,7 +390,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                 target_torque_inc: rx.target_torque_inc,
                 cycle_counter: pdo::cycle_counter(self.frames[j / JOINTS_PER_LEG].header.cycle),
             }
-            .write(&mut sd.outputs_raw_mut());
+            .write_layout(&self.layouts[j], &mut sd.outputs_raw_mut());
         }
         self.write_al_controls(deadline);
         let t_sent = monotonic_ns();
@@ -358,18 +434,40 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             let Some(sd) = self.group.iter(self.md).nth(j) else {
                 continue;
             };
-            let i = CstInputs::read(&sd.inputs_raw());
+            let i = CstInputs::read_layout(&self.layouts[j], &sd.inputs_raw());
             self.al_state[j] = state | if self.al_error[j] { AL_ERROR_FLAG } else { 0 };
-            self.replies[j] = self.reply(j, &i, t_sent, t_back);
+            // Without the echo: in lockstep the segment holds frame k until the joints answered
+            // it; in realtime this LRW reads what was latched at this cycle's sync instant, the
+            // answer to frame k-1 (docs/ethercat.md, "Timing").
+            let h = self.frames[j / JOINTS_PER_LEG].header;
+            let contract = if self.lockstep {
+                Some(h.cycle)
+            } else {
+                h.cycle.checked_sub(1)
+            };
+            self.replies[j] = self.reply(j, &i, contract, t_sent, t_back);
         }
     }
 
     /// Joint j's reply from its inputs `i`, labelled with the cycle their echo (0x2002) names:
     /// the frame whose outputs they answer, latched at the next sync instant (None: the drive has
-    /// answered none of this master's frames yet). The AL state is the one read last.
-    fn reply(&self, j: usize, i: &CstInputs, t_sent: u64, t_back: u64) -> Option<JointReply> {
+    /// answered none of this master's frames yet). A drive without the echo is labelled with
+    /// `contract`, the cycle the read answers by the cycle contract. The AL state is the one read
+    /// last.
+    fn reply(
+        &self,
+        j: usize,
+        i: &CstInputs,
+        contract: Option<u64>,
+        t_sent: u64,
+        t_back: u64,
+    ) -> Option<JointReply> {
         let h = self.frames[j / JOINTS_PER_LEG].header;
-        let cycle = pdo::echoed_cycle(i.cycle_echo, h.cycle)?;
+        let cycle = if self.layouts[j].has_echo() {
+            pdo::echoed_cycle(i.cycle_echo, h.cycle)?
+        } else {
+            contract?
+        };
         // The sync instants are a grid: t0 + k·period (realtime) or k·period (lockstep).
         let sync_ns = h
             .sync_time_ns
@@ -413,8 +511,8 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         };
         let t_start = monotonic_ns();
         let deadline = t_start + self.period_ns * 3 / 5;
-        let len = self.n * INPUT_LEN;
-        let mut inputs = [0u8; MAX_JOINTS * INPUT_LEN];
+        let len = self.inputs_len;
+        let mut inputs = [0u8; MAX_PDI];
         for _ in 0..REFRESH_READS {
             let t_sent = monotonic_ns();
             if t_sent >= deadline {
@@ -443,8 +541,10 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                 if self.al_state[j] == 0 {
                     continue;
                 }
-                let i = CstInputs::read(&inputs[j * INPUT_LEN..(j + 1) * INPUT_LEN]);
-                let Some(r) = self.reply(j, &i, t_sent, t_back) else {
+                let at = self.input_at[j];
+                let i = CstInputs::read_layout(&self.layouts[j], &inputs[at..len]);
+                // Read after this cycle's sync instant: the answer to the last frame sent.
+                let Some(r) = self.reply(j, &i, Some(last_sent), t_sent, t_back) else {
                     continue;
                 };
                 behind |= r.tx.cycle < last_sent;
@@ -616,3 +716,7 @@ mod tests {
         assert_eq!(realtime_exchange_deadline(now, read, P), now + P / 10);
     }
 }
+
+/// Start-up over CoE against software ESCs in process (`ethercat/startup_tests.rs`).
+#[cfg(test)]
+mod startup_tests;

@@ -14,15 +14,21 @@
 //! it, bounded, so that frame k carries the replies to frame k as on the iceoryx2 bus; with
 //! `--pdi-wait-us 0` it answers on the fly, as a real ESC, with each joint's newest answer. Either
 //! way each ESC's inputs carry the echo (0x2002) of the cycle counter (0x2001) of the outputs they
-//! answer, so the master labels them with the cycle they really belong to.
+//! answer, so the master labels them with the cycle they really belong to (unless the PDO
+//! assignment leaves the pair out: `--no-echo`, or a master that assigns 0x1601/0x1A01).
+//!
+//! Each ESC also runs its drive's firmware side of the mailbox: the CoE object dictionary and
+//! SDO server (`rtmaster_ethercat::coe`), answered inside the frame's pass, never held. The
+//! process data is laid out as each ESC's PDO assignment says (`Esc::pdo_layout`). A held frame
+//! is processed twice (once to see what it writes, once with the answers): the master never puts
+//! a mailbox datagram into a process-data frame, whose mailbox effects would then happen twice.
 
 use super::ports::Ports;
-use joint_emulator::LAUNCH_PID_ENV;
 use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
 use rtmaster_ethercat::esc::{AlOwner, Esc, LinePosition};
 use rtmaster_ethercat::line::Line;
-use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, INPUT_LEN};
+use rtmaster_ethercat::pdo::{self, CstInputs, CstOutputs, MAX_PD_BYTES};
 use rtmaster_ethercat::pdu::{MAX_FRAME, Wire};
 use rtmaster_ethercat::raw::RawSocket;
 use rtmaster_ethercat::regs;
@@ -65,6 +71,10 @@ pub struct SegmentArgs {
     /// ethercat` puts it beside the master: docs/ethercat.md, "Figures").
     #[arg(long, value_name = "CPU", hide = true)]
     pub cpu: Option<usize>,
+    /// Drives without the vendor-specific echo pair 0x2001/0x2002: their default PDO assignment
+    /// is the CST one (0x1601/0x1A01), as a real CiA 402 drive's (docs/ethercat.md, "Timing").
+    #[arg(long, hide = true)]
+    pub no_echo: bool,
     /// Fault injection `JOINT_INDEX:FRAME:COUNT`: that joint's ESC passes COUNT process-data
     /// frames from FRAME on untouched (an ESC that stopped answering).
     #[arg(long, value_name = "JOINT:FRAME:COUNT", hide = true)]
@@ -157,7 +167,7 @@ impl Segment {
             };
             for s in 0..JOINTS_PER_LEG {
                 let e = &self.line.escs[leg * JOINTS_PER_LEG + s];
-                let o = e.outputs().map(CstOutputs::read).unwrap_or_default();
+                let o = outputs_of(e);
                 self.counters[self.cycle as usize % ECHO_RING][leg * JOINTS_PER_LEG + s] =
                     o.cycle_counter;
                 f.joints[s] = RxPdo {
@@ -184,8 +194,7 @@ impl Segment {
     fn master_cycles_since_last_publish(&mut self) -> u64 {
         let counter = self.line.escs[..self.n]
             .iter()
-            .filter_map(|e| e.outputs().map(CstOutputs::read))
-            .map(|o| o.cycle_counter)
+            .map(|e| outputs_of(e).cycle_counter)
             .find(|&c| c != 0);
         let advance = match (self.last_counter, counter) {
             (Some(from), Some(to)) => pdo::counter_advance(from, to).max(1),
@@ -207,7 +216,11 @@ impl Segment {
                 }
                 let t = r.tx;
                 let fresh = t.cycle <= self.cycle && self.cycle - t.cycle < ECHO_RING as u64;
-                let mut b = [0u8; INPUT_LEN];
+                let e = &mut self.line.escs[j];
+                // No usable PDO assignment (the master wrote one without the CST objects): the
+                // inputs stay as they are; AL status still reaches the master.
+                let layout = e.pdo_layout().unwrap_or_default();
+                let mut b = [0u8; MAX_PD_BYTES];
                 CstInputs {
                     statusword: t.statusword,
                     mode_display: t.mode_display,
@@ -221,9 +234,8 @@ impl Segment {
                         0
                     },
                 }
-                .write(&mut b);
-                let e = &mut self.line.escs[j];
-                e.set_inputs(&b);
+                .write_layout(&layout, &mut b);
+                e.set_inputs(&b[..layout.input_len]);
                 e.set_al_status(t.al_state, t.al_status_code);
                 self.answered[j] = Some(t.cycle);
             }
@@ -316,36 +328,28 @@ impl Segment {
     }
 }
 
-/// Started by `launch --transport ethercat` (it sets [`LAUNCH_PID_ENV`]): stop when `launch` dies,
-/// as its joint emulators do (`joint-emulator/src/lib.rs`), so a killed `launch` leaves no segment
-/// answering in its namespace; refuse to start if `launch` is gone already.
-fn stop_with_launch() -> Result<(), String> {
-    let Ok(v) = std::env::var(LAUNCH_PID_ENV) else {
-        return Ok(());
+/// What the master asked of an ESC's drive: its outputs as its PDO assignment lays them out;
+/// modes of operation from the dictionary (0x6060, written over SDO) when no RxPDO maps it.
+fn outputs_of(e: &Esc) -> CstOutputs {
+    let Some(l) = e.pdo_layout() else {
+        return CstOutputs::default();
     };
-    let pid: libc::pid_t = v
-        .parse()
-        .map_err(|_| format!("environment {LAUNCH_PID_ENV}={v:?}: not a process id"))?;
-    // SAFETY: prctl with PR_SET_PDEATHSIG takes a signal number only.
-    if unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) } != 0 {
-        return Err(format!(
-            "prctl(PR_SET_PDEATHSIG): {}",
-            std::io::Error::last_os_error()
-        ));
+    let mut o = e
+        .outputs()
+        .filter(|b| b.len() >= l.output_len)
+        .map(|b| CstOutputs::read_layout(&l, b))
+        .unwrap_or_default();
+    if l.modes_of_operation.is_none() {
+        let od = e.object_dictionary().and_then(|od| od.get(0x6060, 0));
+        o.modes_of_operation = od.map_or(0, |v| v.value[0] as i8);
     }
-    // SAFETY: signal 0 only checks that the process exists.
-    if unsafe { libc::kill(pid, 0) } != 0
-        && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH)
-    {
-        return Err(format!(
-            "rtmaster launch (pid {pid}, {LAUNCH_PID_ENV}) is gone: nobody would stop this segment"
-        ));
-    }
-    Ok(())
+    o
 }
 
 pub fn main(args: SegmentArgs) -> Result<(), String> {
-    stop_with_launch()?;
+    // Started by `launch --transport ethercat`: stop when it dies, as its joint emulators do, so
+    // a killed `launch` leaves no segment answering in its namespace.
+    joint_emulator::stop_with_launch("segment")?;
     let mut cfg = Config::load_or_default(args.config.as_deref()).map_err(|e| e.to_string())?;
     if let Some(p) = &args.prefix {
         cfg.override_service_prefix(p).map_err(|e| e.to_string())?;
@@ -381,14 +385,20 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         .collect::<Result<Vec<_>, _>>()?;
     let escs = (0..n)
         .map(|i| {
+            let mut sii = device::joint_sii(&cfg, i).expect("joint");
+            let mut od = device::joint_dictionary(&cfg, i).expect("joint");
+            if args.no_echo {
+                device::without_echo(&mut sii, &mut od);
+            }
             Esc::new(
-                device::joint_sii(&cfg, i).expect("joint").image(),
+                sii.image(),
                 LinePosition {
                     index: i as u16,
                     last: i + 1 == n,
                 },
                 AlOwner::Pdi,
             )
+            .with_coe(od)
         })
         .collect();
     let mut seg = Segment {

@@ -9,7 +9,16 @@
 //! read, 2 if one wrote (LRW: 3 when both). The distributed-clock block 0x0900-0x09FF does not
 //! exist here (no DC, docs/ethercat.md): accesses to it are not counted, which is what a master
 //! expects from a device that says so in register 0x0008.
+//!
+//! Mailbox SyncManagers (ETG.1000.4 §6.7.2, one-buffer mode): the master's write into the
+//! receive mailbox is refused (no working counter) while it is full; writing its last byte fills
+//! it, and the firmware (here [`crate::coe`]'s SDO server, at once) empties it and fills the send
+//! mailbox, whose reads are refused while it is empty and which empties when its last byte is
+//! read. Status bit 3 ("mailbox full") of each SM's status register tells the master which is
+//! which, as ethercrab, SOEM and IgH poll it.
 
+use crate::coe::ObjectDictionary;
+use crate::pdo::PdoLayout;
 use crate::regs::{self, dl_status, sii_control};
 use crate::wire::{Cmd, DatagramMut};
 #[cfg(test)]
@@ -47,7 +56,12 @@ pub struct EscCounters {
     pub output_writes: u64,
     pub sii_reads: u64,
     pub al_requests: u64,
+    /// Mailbox requests the firmware served (SDOs and refusals).
+    pub mailbox_requests: u64,
 }
+
+/// SM status register bit 3: the mailbox is full.
+const SM_MAILBOX_FULL: u8 = 1 << 3;
 
 /// A decoded FMMU (16 bytes at 0x0600 + 16 n, ETG.1000.4 Table 56).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,6 +80,11 @@ pub struct Esc {
     al: AlMachine,
     al_request: Option<u8>,
     outputs_written: bool,
+    /// The firmware's object dictionary (None: no CoE, the layout is the rtmaster one).
+    coe: Option<ObjectDictionary>,
+    /// The process-data layout the PDO assignment gives (None: the assignment is unusable).
+    layout: Option<PdoLayout>,
+    mailbox_counter: u8,
     /// Faults: a silent ESC forwards every frame untouched (as a device whose ESC lost power
     /// behind a bypass would look to the master: no working counter, no data).
     pub silent: bool,
@@ -105,11 +124,37 @@ impl Esc {
             al: AlMachine::new(),
             al_request: None,
             outputs_written: false,
+            coe: None,
+            layout: Some(PdoLayout::rtmaster()),
+            mailbox_counter: 0,
             silent: false,
             counters: EscCounters::default(),
         };
         esc.publish_al();
         esc
+    }
+
+    /// The firmware's CoE object dictionary (its SII must declare the mailbox).
+    pub fn with_coe(mut self, od: ObjectDictionary) -> Esc {
+        self.coe = Some(od);
+        self.update_layout();
+        self
+    }
+
+    pub fn object_dictionary(&self) -> Option<&ObjectDictionary> {
+        self.coe.as_ref()
+    }
+
+    /// PDI: how the process data is laid out under the current PDO assignment (None: the
+    /// assignment the master wrote maps no usable CST layout).
+    pub fn pdo_layout(&self) -> Option<PdoLayout> {
+        self.layout
+    }
+
+    fn update_layout(&mut self) {
+        if let Some(od) = &self.coe {
+            self.layout = PdoLayout::new(&od.mapped(0x1C12), &od.mapped(0x1C13)).ok();
+        }
     }
 
     pub fn station_address(&self) -> u16 {
@@ -232,6 +277,9 @@ impl Esc {
         let Some((a, n)) = self.range(d) else {
             return false;
         };
+        if self.mailbox_refuses(a, n, false) {
+            return false;
+        }
         let src = &self.mem[a..a + n];
         let dst = d.data_mut();
         if or {
@@ -239,6 +287,7 @@ impl Esc {
         } else {
             dst.copy_from_slice(src);
         }
+        self.after_mailbox_access(a, n, false);
         true
     }
 
@@ -246,12 +295,16 @@ impl Esc {
         let Some((a, n)) = self.range(d) else {
             return false;
         };
+        if self.mailbox_refuses(a, n, true) {
+            return false;
+        }
         for (i, &b) in d.data().iter().enumerate() {
             if writable(a + i) {
                 self.mem[a + i] = b;
             }
         }
         self.after_write(a, n);
+        self.after_mailbox_access(a, n, true);
         true
     }
 
@@ -259,6 +312,9 @@ impl Esc {
         let Some((a, n)) = self.range(d) else {
             return false;
         };
+        if self.mailbox_refuses(a, n, true) || self.mailbox_refuses(a, n, false) {
+            return false;
+        }
         for i in 0..n {
             let old = self.mem[a + i];
             if writable(a + i) {
@@ -286,6 +342,123 @@ impl Esc {
         }
         if touches(regs::SII_CONTROL, 2) {
             self.sii_command();
+        }
+        // A SyncManager written is (re)configured: its mailbox starts empty.
+        for sm in 0..8u16 {
+            if touches(regs::SM_BASE + sm * regs::SM_LEN, usize::from(regs::SM_LEN)) {
+                self.set_sm_full(usize::from(sm), false);
+            }
+        }
+    }
+
+    /// The enabled mailbox SM the master writes (`master_writes`) or reads: (index, start, len).
+    fn mailbox_sm(&self, master_writes: bool) -> Option<(usize, usize, usize)> {
+        (0..8).find_map(|n| {
+            let b = usize::from(regs::SM_BASE) + n * usize::from(regs::SM_LEN);
+            let m = &self.mem[b..b + 8];
+            let (start, len, control, enabled) = (u16_at(m, 0), u16_at(m, 2), m[4], m[6] & 1 != 0);
+            let mailbox = control & 0x03 == 0x02;
+            let writes = (control >> 2) & 0x03 == 0x01;
+            (enabled && mailbox && len > 0 && writes == master_writes).then_some((
+                n,
+                usize::from(start),
+                usize::from(len),
+            ))
+        })
+    }
+
+    fn sm_full(&self, sm: usize) -> bool {
+        let s = usize::from(regs::SM_BASE) + sm * usize::from(regs::SM_LEN) + 5;
+        self.mem[s] & SM_MAILBOX_FULL != 0
+    }
+
+    fn set_sm_full(&mut self, sm: usize, full: bool) {
+        let s = usize::from(regs::SM_BASE) + sm * usize::from(regs::SM_LEN) + 5;
+        if full {
+            self.mem[s] |= SM_MAILBOX_FULL;
+        } else {
+            self.mem[s] &= !SM_MAILBOX_FULL;
+        }
+    }
+
+    /// A write into a full receive mailbox, or a read of an empty send mailbox (or the wrong
+    /// direction of either) is refused: no data moves and no working counter is added.
+    fn mailbox_refuses(&self, a: usize, n: usize, write: bool) -> bool {
+        let overlaps = |(_, s, l): (usize, usize, usize)| a < s + l && a + n > s;
+        let hit = |mb: Option<(usize, usize, usize)>| mb.filter(|&m| overlaps(m));
+        if let Some((sm, ..)) = hit(self.mailbox_sm(true)) {
+            return !write || self.sm_full(sm);
+        }
+        if let Some((sm, ..)) = hit(self.mailbox_sm(false)) {
+            return write || !self.sm_full(sm);
+        }
+        false
+    }
+
+    /// After an access that was allowed: the last byte written fills the receive mailbox, the
+    /// last byte read empties the send mailbox; then the firmware runs.
+    fn after_mailbox_access(&mut self, a: usize, n: usize, write: bool) {
+        let last = |(_, s, l): (usize, usize, usize)| a < s + l && a + n >= s + l;
+        let mb = self.mailbox_sm(write);
+        match mb {
+            Some(m) if last(m) => self.set_sm_full(m.0, write),
+            _ => return,
+        }
+        self.serve_mailbox();
+    }
+
+    /// The firmware: a full receive mailbox and an empty send mailbox -> one request served.
+    /// Without CoE the request is dropped unanswered (the SII then declares no mailbox).
+    fn serve_mailbox(&mut self) {
+        let (Some(rx), Some(tx)) = (self.mailbox_sm(true), self.mailbox_sm(false)) else {
+            return;
+        };
+        if !self.sm_full(rx.0) || self.sm_full(tx.0) || rx.1 + rx.2 > self.mem.len() {
+            return;
+        }
+        self.set_sm_full(rx.0, false);
+        let Some(mut od) = self.coe.take() else {
+            return;
+        };
+        self.counters.mailbox_requests += 1;
+        self.refresh_process_objects(&mut od);
+        let request = self.mem[rx.1..rx.1 + rx.2].to_vec();
+        let mut response = vec![0u8; tx.2];
+        let pre_op = self.mem[usize::from(regs::AL_STATUS)] & 0x0F == 2;
+        self.mailbox_counter = self.mailbox_counter % 7 + 1;
+        let n = od.serve(&request, &mut response, pre_op, self.mailbox_counter);
+        self.coe = Some(od);
+        self.update_layout();
+        if n > 0 && tx.1 + tx.2 <= self.mem.len() {
+            self.mem[tx.1..tx.1 + tx.2].copy_from_slice(&response);
+            self.set_sm_full(tx.0, true);
+        }
+    }
+
+    /// SDO uploads of mapped objects (0x6041, 0x6064, ...) answer what the process data holds:
+    /// copy each mapped entry's bytes from the SM buffers into the dictionary.
+    fn refresh_process_objects(&self, od: &mut ObjectDictionary) {
+        for (assign, outputs) in [(0x1C12u16, true), (0x1C13, false)] {
+            let Some((start, len)) = self
+                .pd_area(outputs)
+                .filter(|(s, l)| s + l <= self.mem.len())
+            else {
+                continue;
+            };
+            let mut bit = 0usize;
+            for e in od.mapped(assign) {
+                let (first, n) = (bit, usize::from(e.bits) / 8);
+                bit += usize::from(e.bits);
+                let at = first / 8;
+                if !first.is_multiple_of(8) || !e.bits.is_multiple_of(8) || at + n > len {
+                    continue;
+                }
+                if let Some(v) = od.value_mut(e.index, e.subindex)
+                    && v.len() == n
+                {
+                    v.copy_from_slice(&self.mem[start + at..start + at + n]);
+                }
+            }
         }
     }
 

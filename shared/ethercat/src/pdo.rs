@@ -23,7 +23,7 @@ pub mod data_type {
     pub const UNSIGNED16: u8 = 0x06;
 }
 
-/// RxPDO 0x1600 and its entries, in wire order.
+/// RxPDO 0x1600 and its entries, in wire order (the rtmaster layout, with the cycle counter).
 pub const RXPDO_INDEX: u16 = 0x1600;
 pub const RXPDO: [PdoEntry; 4] = [
     entry(0x6040, data_type::UNSIGNED16, 16), // controlword
@@ -31,7 +31,7 @@ pub const RXPDO: [PdoEntry; 4] = [
     entry(0x6071, data_type::INTEGER32, 32),  // target torque
     entry(0x2001, data_type::UNSIGNED16, 16), // cycle counter (vendor-specific)
 ];
-/// TxPDO 0x1A00 and its entries, in wire order.
+/// TxPDO 0x1A00 and its entries, in wire order (with the cycle counter echo).
 pub const TXPDO_INDEX: u16 = 0x1A00;
 pub const TXPDO: [PdoEntry; 7] = [
     entry(0x6041, data_type::UNSIGNED16, 16), // statusword
@@ -42,6 +42,13 @@ pub const TXPDO: [PdoEntry; 7] = [
     entry(0x603F, data_type::UNSIGNED16, 16), // error code
     entry(0x2002, data_type::UNSIGNED16, 16), // cycle counter echo (vendor-specific)
 ];
+
+/// The same CST objects without the vendor-specific echo pair, as a CiA 402 drive maps them
+/// (RxPDO 0x1601, TxPDO 0x1A01): what the master must cope with on a real drive.
+pub const RXPDO_CST_INDEX: u16 = 0x1601;
+pub const TXPDO_CST_INDEX: u16 = 0x1A01;
+pub const RXPDO_CST: [PdoEntry; 3] = [RXPDO[0], RXPDO[1], RXPDO[2]];
+pub const TXPDO_CST: [PdoEntry; 6] = [TXPDO[0], TXPDO[1], TXPDO[2], TXPDO[3], TXPDO[4], TXPDO[5]];
 
 const fn entry(index: u16, data_type: u8, bits: u8) -> PdoEntry {
     PdoEntry {
@@ -113,6 +120,202 @@ pub fn echoed_cycle(echo: u16, newest: u64) -> Option<u64> {
     }
     let behind = (u64::from(cycle_counter(newest)) + COUNTER_SPAN - u64::from(echo)) % COUNTER_SPAN;
     newest.checked_sub(behind)
+}
+
+/// Most process-data bytes per direction and device the layout accepts.
+pub const MAX_PD_BYTES: usize = 64;
+
+/// Where each object the master uses sits in one device's process data: byte offsets from
+/// the device's PDO mapping (read over CoE from 0x1C12/0x1C13 and the mapping objects, or the
+/// SII's PDO categories), so the same code serves the rtmaster layout, the CST layout without
+/// the echo and any order a drive chooses. Copy, fixed size: the RT loop keeps one per joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PdoLayout {
+    pub output_len: usize,
+    pub input_len: usize,
+    pub controlword: Option<usize>,
+    pub modes_of_operation: Option<usize>,
+    pub target_torque: Option<usize>,
+    pub cycle_counter: Option<usize>,
+    pub statusword: Option<usize>,
+    pub mode_display: Option<usize>,
+    pub position_actual: Option<usize>,
+    pub velocity_actual: Option<usize>,
+    pub torque_actual: Option<usize>,
+    pub error_code: Option<usize>,
+    pub cycle_echo: Option<usize>,
+}
+
+/// The objects the master knows: (index, bits, name, required), per direction.
+const KNOWN_OUTPUTS: [(u16, u8, &str, bool); 4] = [
+    (0x6040, 16, "controlword", true),
+    (0x6060, 8, "modes of operation", false),
+    (0x6071, 32, "target torque", true),
+    (0x2001, 16, "cycle counter", false),
+];
+const KNOWN_INPUTS: [(u16, u8, &str, bool); 7] = [
+    (0x6041, 16, "statusword", true),
+    (0x6061, 8, "modes of operation display", false),
+    (0x6064, 32, "position actual value", true),
+    (0x606C, 32, "velocity actual value", true),
+    (0x6077, 32, "torque actual value", true),
+    (0x603F, 16, "error code", false),
+    (0x2002, 16, "cycle counter echo", false),
+];
+
+/// Byte offsets of the known objects in `entries` (None: not mapped), and the length in bytes.
+fn place<const K: usize>(
+    entries: &[PdoEntry],
+    known: &[(u16, u8, &str, bool); K],
+    what: &str,
+) -> Result<([Option<usize>; K], usize), String> {
+    let mut at = [None; K];
+    let mut bit = 0usize;
+    for e in entries {
+        if let Some(k) = known.iter().position(|x| x.0 == e.index && e.subindex == 0) {
+            let (index, bits, name, _) = known[k];
+            if e.bits != bits {
+                return Err(format!(
+                    "{what}: 0x{index:04X}:00 ({name}) is mapped with {} bits; rtmaster needs \
+                     {bits} (docs/ethercat.md, \"PDO layout\")",
+                    e.bits
+                ));
+            }
+            if !bit.is_multiple_of(8) {
+                return Err(format!(
+                    "{what}: 0x{index:04X}:00 ({name}) starts at bit {bit}, not on a byte"
+                ));
+            }
+            if at[k].is_some() {
+                return Err(format!("{what}: 0x{index:04X}:00 ({name}) is mapped twice"));
+            }
+            at[k] = Some(bit / 8);
+        }
+        bit += usize::from(e.bits);
+    }
+    if let Some((index, _, name, _)) = known
+        .iter()
+        .zip(at.iter())
+        .find(|(k, a)| k.3 && a.is_none())
+        .map(|(k, _)| *k)
+    {
+        return Err(format!(
+            "{what}: 0x{index:04X}:00 ({name}) is not mapped; the master needs it"
+        ));
+    }
+    let len = bit.div_ceil(8);
+    if len > MAX_PD_BYTES {
+        return Err(format!("{what}: {len} bytes, more than {MAX_PD_BYTES}"));
+    }
+    Ok((at, len))
+}
+
+impl PdoLayout {
+    /// The layout of a device whose outputs map `rx` and inputs `tx`, in order; an error names
+    /// the object that is missing, mapped twice, of the wrong width or not on a byte.
+    pub fn new(rx: &[PdoEntry], tx: &[PdoEntry]) -> Result<PdoLayout, String> {
+        let (o, output_len) = place(rx, &KNOWN_OUTPUTS, "outputs (RxPDO)")?;
+        let (i, input_len) = place(tx, &KNOWN_INPUTS, "inputs (TxPDO)")?;
+        Ok(PdoLayout {
+            output_len,
+            input_len,
+            controlword: o[0],
+            modes_of_operation: o[1],
+            target_torque: o[2],
+            cycle_counter: o[3],
+            statusword: i[0],
+            mode_display: i[1],
+            position_actual: i[2],
+            velocity_actual: i[3],
+            torque_actual: i[4],
+            error_code: i[5],
+            cycle_echo: i[6],
+        })
+    }
+
+    /// The rtmaster layout (0x1600/0x1A00, with the echo pair).
+    pub fn rtmaster() -> PdoLayout {
+        PdoLayout::new(&RXPDO, &TXPDO).expect("the rtmaster layout is valid")
+    }
+
+    /// The CST layout without the echo pair (0x1601/0x1A01).
+    pub fn cst() -> PdoLayout {
+        PdoLayout::new(&RXPDO_CST, &TXPDO_CST).expect("the CST layout is valid")
+    }
+
+    /// Whether the inputs carry the echo 0x2002 and the outputs the counter 0x2001: without
+    /// both, inputs are labelled by the cycle contract (docs/ethercat.md, "Timing").
+    pub fn has_echo(&self) -> bool {
+        self.cycle_echo.is_some() && self.cycle_counter.is_some()
+    }
+}
+
+fn put(b: &mut [u8], at: Option<usize>, v: &[u8]) {
+    if let Some(o) = at {
+        b[o..o + v.len()].copy_from_slice(v);
+    }
+}
+
+fn get<const N: usize>(b: &[u8], at: Option<usize>) -> Option<[u8; N]> {
+    at.map(|o| b[o..o + N].try_into().expect("N bytes"))
+}
+
+impl CstOutputs {
+    /// Into a device's outputs laid out as `l` (`b` at least `l.output_len` bytes); objects
+    /// it does not map are left out.
+    pub fn write_layout(&self, l: &PdoLayout, b: &mut [u8]) {
+        put(b, l.controlword, &self.controlword.to_le_bytes());
+        put(
+            b,
+            l.modes_of_operation,
+            &self.modes_of_operation.to_le_bytes(),
+        );
+        put(b, l.target_torque, &self.target_torque_inc.to_le_bytes());
+        put(b, l.cycle_counter, &self.cycle_counter.to_le_bytes());
+    }
+    /// From outputs laid out as `l`; objects not mapped read 0.
+    pub fn read_layout(l: &PdoLayout, b: &[u8]) -> CstOutputs {
+        CstOutputs {
+            controlword: get(b, l.controlword).map_or(0, u16::from_le_bytes),
+            modes_of_operation: get(b, l.modes_of_operation).map_or(0, i8::from_le_bytes),
+            target_torque_inc: get(b, l.target_torque).map_or(0, i32::from_le_bytes),
+            cycle_counter: get(b, l.cycle_counter).map_or(0, u16::from_le_bytes),
+        }
+    }
+}
+
+impl CstInputs {
+    /// Into a device's inputs laid out as `l`.
+    pub fn write_layout(&self, l: &PdoLayout, b: &mut [u8]) {
+        put(b, l.statusword, &self.statusword.to_le_bytes());
+        put(b, l.mode_display, &self.mode_display.to_le_bytes());
+        put(
+            b,
+            l.position_actual,
+            &self.position_actual_inc.to_le_bytes(),
+        );
+        put(
+            b,
+            l.velocity_actual,
+            &self.velocity_actual_inc_s.to_le_bytes(),
+        );
+        put(b, l.torque_actual, &self.torque_actual_inc.to_le_bytes());
+        put(b, l.error_code, &self.error_code.to_le_bytes());
+        put(b, l.cycle_echo, &self.cycle_echo.to_le_bytes());
+    }
+    /// From inputs laid out as `l`; objects not mapped read 0 (echo 0: "none", so a layout
+    /// without the echo is labelled by the contract instead, not by this field).
+    pub fn read_layout(l: &PdoLayout, b: &[u8]) -> CstInputs {
+        CstInputs {
+            statusword: get(b, l.statusword).map_or(0, u16::from_le_bytes),
+            mode_display: get(b, l.mode_display).map_or(0, i8::from_le_bytes),
+            position_actual_inc: get(b, l.position_actual).map_or(0, i32::from_le_bytes),
+            velocity_actual_inc_s: get(b, l.velocity_actual).map_or(0, i32::from_le_bytes),
+            torque_actual_inc: get(b, l.torque_actual).map_or(0, i32::from_le_bytes),
+            error_code: get(b, l.error_code).map_or(0, u16::from_le_bytes),
+            cycle_echo: get(b, l.cycle_echo).map_or(0, u16::from_le_bytes),
+        }
+    }
 }
 
 impl CstOutputs {
@@ -192,6 +395,70 @@ mod tests {
         assert_eq!(CstInputs::read(&b), i);
         assert_eq!(b[15..17], [0x30, 0x81]);
         assert_eq!(b[17..19], [0x02, 0x01]);
+    }
+
+    #[test]
+    fn a_layout_follows_the_mapping_in_any_order() {
+        let rt = PdoLayout::rtmaster();
+        assert_eq!((rt.output_len, rt.input_len), (OUTPUT_LEN, INPUT_LEN));
+        assert!(rt.has_echo());
+        // The fixed codec and the layout's agree byte for byte.
+        let o = CstOutputs {
+            controlword: 0x1234,
+            modes_of_operation: 10,
+            target_torque_inc: -77,
+            cycle_counter: 9,
+        };
+        let (mut a, mut b) = ([0u8; OUTPUT_LEN], [0u8; OUTPUT_LEN]);
+        o.write(&mut a);
+        o.write_layout(&rt, &mut b);
+        assert_eq!(a, b);
+        assert_eq!(CstOutputs::read_layout(&rt, &a), o);
+        let cst = PdoLayout::cst();
+        assert_eq!((cst.output_len, cst.input_len), (7, 17));
+        assert!(!cst.has_echo());
+        // Reversed, with 8 bits of padding (0x0000) first: offsets move, values survive.
+        let mut rx: Vec<PdoEntry> = RXPDO_CST.to_vec();
+        rx.reverse();
+        rx.insert(0, entry(0, 0, 8));
+        let l = PdoLayout::new(&rx, &TXPDO_CST).unwrap();
+        assert_eq!(
+            (l.target_torque, l.modes_of_operation, l.controlword),
+            (Some(1), Some(5), Some(6))
+        );
+        let mut c = [0u8; 7 + 1];
+        o.write_layout(&l, &mut c);
+        let back = CstOutputs::read_layout(&l, &c);
+        assert_eq!(
+            (back.controlword, back.target_torque_inc, back.cycle_counter),
+            (0x1234, -77, 0)
+        );
+    }
+
+    #[test]
+    fn a_layout_names_what_it_cannot_use() {
+        let no_torque = [RXPDO[0], RXPDO[1]];
+        let e = PdoLayout::new(&no_torque, &TXPDO).unwrap_err();
+        assert!(e.contains("0x6071:00 (target torque) is not mapped"), "{e}");
+        let mut narrow = RXPDO;
+        narrow[2].bits = 16;
+        let e = PdoLayout::new(&narrow, &TXPDO).unwrap_err();
+        assert!(
+            e.contains("0x6071:00 (target torque) is mapped with 16 bits"),
+            "{e}"
+        );
+        let twice = [RXPDO[0], RXPDO[2], RXPDO[0]];
+        assert!(
+            PdoLayout::new(&twice, &TXPDO)
+                .unwrap_err()
+                .contains("mapped twice")
+        );
+        let odd = [entry(0, 0, 1), RXPDO[0], RXPDO[2]];
+        assert!(
+            PdoLayout::new(&odd, &TXPDO)
+                .unwrap_err()
+                .contains("not on a byte")
+        );
     }
 
     #[test]

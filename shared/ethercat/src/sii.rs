@@ -1,8 +1,11 @@
 //! SII EEPROM images (ETG.2010 "EtherCAT Slave Information"): the fixed words 0x00-0x3F and the
 //! categories from word 0x40 on, each a (type, length in words) header and its data, up to End.
 //!
-//! The image declares no mailbox (words 0x18-0x1C zero) and no DC category: ethercrab then sizes
-//! the process data from the TxPDO/RxPDO categories and skips distributed clocks (docs/ethercat.md).
+//! An image may declare a mailbox (words 0x14-0x1C: bootstrap and standard mailbox offsets and
+//! sizes, the protocols; the General category's CoE details): ethercrab then configures the
+//! mailbox SyncManagers in INIT and sizes the process data over CoE (0x1C12/0x1C13 and the
+//! mapping objects). Without one it sizes it from the TxPDO/RxPDO categories. No image declares
+//! DC (docs/ethercat.md).
 
 /// Category types (ETG.2010 Table 3).
 pub mod category {
@@ -23,6 +26,7 @@ pub mod word {
     pub const PRODUCT_CODE: usize = 0x0A;
     pub const REVISION: usize = 0x0C;
     pub const SERIAL: usize = 0x0E;
+    pub const BOOTSTRAP_RX_MAILBOX_OFFSET: usize = 0x14;
     pub const STD_RX_MAILBOX_OFFSET: usize = 0x18;
     pub const MAILBOX_PROTOCOL: usize = 0x1C;
     pub const SIZE: usize = 0x3E;
@@ -34,6 +38,7 @@ pub mod word {
 pub mod fmmu_usage {
     pub const OUTPUTS: u8 = 1;
     pub const INPUTS: u8 = 2;
+    pub const SYNC_MANAGER_STATUS: u8 = 3;
 }
 
 /// SyncManager types of the SM category.
@@ -88,6 +93,25 @@ impl Pdo {
     }
 }
 
+/// The standard mailbox (SII words 0x18-0x1C; the bootstrap mailbox, words 0x14-0x17, is the same).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MailboxSii {
+    /// Master -> device ("receive") mailbox: start and size in bytes.
+    pub receive_offset: u16,
+    pub receive_size: u16,
+    /// Device -> master ("send") mailbox.
+    pub send_offset: u16,
+    pub send_size: u16,
+    /// Protocols (word 0x1C): bit 2 CoE.
+    pub protocols: u16,
+    /// General category byte 5, CoE details: bit 0 SDO, 2 PDO assign, 3 PDO configuration.
+    pub coe_details: u8,
+}
+
+pub mod mailbox_protocol {
+    pub const COE: u16 = 0x0004;
+}
+
 /// Everything an image describes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SiiDescription {
@@ -97,6 +121,7 @@ pub struct SiiDescription {
     pub device_name: String,
     pub order_code: String,
     pub group: String,
+    pub mailbox: Option<MailboxSii>,
     pub fmmus: Vec<u8>,
     pub sync_managers: Vec<SmEntry>,
     pub txpdos: Vec<Pdo>,
@@ -168,7 +193,19 @@ impl SiiDescription {
             w[at] = v as u16;
             w[at + 1] = (v >> 16) as u16;
         }
-        // No mailbox: offsets, sizes and protocols (0x14-0x1C) stay 0.
+        // Without a mailbox, offsets, sizes and protocols (0x14-0x1C) stay 0.
+        if let Some(m) = self.mailbox {
+            for base in [
+                word::BOOTSTRAP_RX_MAILBOX_OFFSET,
+                word::STD_RX_MAILBOX_OFFSET,
+            ] {
+                w[base] = m.receive_offset;
+                w[base + 1] = m.receive_size;
+                w[base + 2] = m.send_offset;
+                w[base + 3] = m.send_size;
+            }
+            w[word::MAILBOX_PROTOCOL] = m.protocols;
+        }
         w[word::VERSION] = 1;
         let mut out: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
 
@@ -180,12 +217,14 @@ impl SiiDescription {
         }
         category(&mut out, category::STRINGS, s);
         // General (ETG.2010 Table 5), 32 bytes: group, image, order, name string indices, then
-        // CoE/FoE/EoE all 0 (no mailbox), flags 0, port usage 0x0011 (ports 0 and 1 MII).
+        // the CoE details (0 without a mailbox), FoE/EoE 0, flags 0, port usage 0x0011 (ports 0
+        // and 1 MII).
         let mut g = [0u8; 32];
         g[0] = 1; // group
         g[1] = 0; // image
         g[2] = 2; // order code
         g[3] = 3; // device name
+        g[5] = self.mailbox.map_or(0, |m| m.coe_details);
         g[16..18].copy_from_slice(&0x0011u16.to_le_bytes());
         category(&mut out, category::GENERAL, g.to_vec());
         category(&mut out, category::FMMU, self.fmmus.clone());
@@ -275,6 +314,7 @@ mod tests {
             device_name: "knee".into(),
             order_code: "RM-1".into(),
             group: "Drives".into(),
+            mailbox: None,
             fmmus: vec![fmmu_usage::OUTPUTS, fmmu_usage::INPUTS],
             sync_managers: vec![SmEntry {
                 start: 0x1000,

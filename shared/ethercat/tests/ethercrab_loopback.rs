@@ -1,7 +1,10 @@
 //! ethercrab 0.7's real start-up and cyclic exchange against software ESCs, in process: no
-//! network, no privileges. The SII identity, PRE-OP -> SAFE-OP -> OP, PDI sizing from the SII
-//! TxPDO/RxPDO categories and the LRW working counter are ethercrab's own code paths.
+//! network, no privileges. The SII identity, the mailbox SyncManagers, PRE-OP -> SAFE-OP -> OP,
+//! PDI sizing over CoE (0x1C12/0x1C13 and the mappings), the master's CoE steps
+//! (`rtmaster_ethercat::setup`), SDO aborts and the LRW working counter are ethercrab's own
+//! code paths against our ESCs' mailbox and SDO server.
 
+use ethercrab::error::{Error, MailboxError};
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
 use rtmaster_config::Config;
 use rtmaster_ethercat::clock::monotonic_ns;
@@ -9,8 +12,9 @@ use rtmaster_ethercat::device;
 use rtmaster_ethercat::esc::{AlOwner, Esc, LinePosition};
 use rtmaster_ethercat::line::Line;
 use rtmaster_ethercat::loopback::Loopback;
-use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN};
+use rtmaster_ethercat::pdo::{CstInputs, CstOutputs, INPUT_LEN, OUTPUT_LEN, PdoLayout};
 use rtmaster_ethercat::pdu::{Pump, run_until};
+use rtmaster_ethercat::setup::{self, Assignment};
 use std::time::Duration;
 
 const MAX_SUBDEVICES: usize = 8;
@@ -29,6 +33,7 @@ fn line(cfg: &Config) -> Line {
                     },
                     AlOwner::Emulated,
                 )
+                .with_coe(device::joint_dictionary(cfg, i).unwrap())
             })
             .collect(),
     )
@@ -89,12 +94,12 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
         assert_eq!(
             sd.inputs_raw().len(),
             INPUT_LEN,
-            "input size from the SII TxPDO"
+            "input size over CoE (0x1C13, 0x1A00)"
         );
         assert_eq!(
             sd.outputs_raw().len(),
             OUTPUT_LEN,
-            "output size from the SII RxPDO"
+            "output size over CoE (0x1C12, 0x1600)"
         );
     }
 
@@ -174,4 +179,144 @@ fn a_late_reply_is_counted_and_the_exchange_goes_on() {
         assert_eq!(r.working_counter, 3 * cfg.joint_count() as u16);
     }
     assert_eq!(pump.counters.late_or_unknown, 1);
+}
+
+#[test]
+fn the_masters_coe_steps_read_identity_and_mapping_and_assign_pdos() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
+    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
+    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
+    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
+    let deadline = monotonic_ns() + 20_000_000_000;
+    let group = run_until(
+        &mut pump,
+        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
+        deadline,
+    )
+    .unwrap()
+    .unwrap();
+    for (i, sd) in group.iter(&md).enumerate() {
+        // Joint 0 keeps its default assignment; the others get the CST PDOs without the echo.
+        let assign = if i == 0 {
+            Assignment::default()
+        } else {
+            Assignment {
+                rx: &[0x1601],
+                tx: &[0x1A01],
+            }
+        };
+        let c = run_until(&mut pump, setup::configure(&sd, assign), deadline)
+            .expect("in time")
+            .expect("CoE steps");
+        let want = device::expected_identity(&cfg, i).unwrap();
+        assert_eq!(c.identity, want, "0x1018 of SubDevice {i}");
+        let name = cfg.joint_names().nth(i).unwrap();
+        assert_eq!(
+            c.device_name,
+            format!("rtmaster CST joint drive {name}"),
+            "0x1008, a normal upload"
+        );
+        if i == 0 {
+            assert_eq!(
+                (c.rx_pdos.as_slice(), c.tx_pdos.as_slice()),
+                (&[0x1600][..], &[0x1A00][..])
+            );
+            assert_eq!(c.layout, PdoLayout::rtmaster());
+        } else {
+            assert_eq!(
+                (c.rx_pdos.as_slice(), c.tx_pdos.as_slice()),
+                (&[0x1601][..], &[0x1A01][..])
+            );
+            assert_eq!(c.layout, PdoLayout::cst());
+        }
+        assert!(!c.mode_by_sdo, "both RxPDOs map 0x6060");
+    }
+    // Unknown objects, subindices and wrong sizes come back as SDO aborts, named.
+    {
+        let sd = group.iter(&md).next().unwrap();
+        let code = |r: Result<(), Error>| match r {
+            Err(Error::Mailbox(MailboxError::Aborted { code, .. })) => u32::from(code),
+            other => panic!("not an abort: {other:?}"),
+        };
+        let r = run_until(
+            &mut pump,
+            async { sd.sdo_read::<u32>(0x1234, 0).await.map(|_| ()) },
+            deadline,
+        )
+        .unwrap();
+        assert_eq!(code(r), 0x0602_0000, "object does not exist");
+        let r = run_until(
+            &mut pump,
+            async { sd.sdo_read::<u32>(0x1018, 7).await.map(|_| ()) },
+            deadline,
+        )
+        .unwrap();
+        assert_eq!(code(r), 0x0609_0011, "subindex does not exist");
+        let r = run_until(&mut pump, sd.sdo_write(0x6040, 0, 5u32), deadline).unwrap();
+        assert_eq!(code(r), 0x0607_0010, "length does not match");
+        // The mailbox still works after the aborts.
+        let v = run_until(&mut pump, sd.sdo_read::<u32>(0x1000, 0), deadline)
+            .unwrap()
+            .unwrap();
+        assert_eq!(v, device::DEVICE_TYPE);
+    }
+    // ethercrab sizes the process data over CoE from the assignments just written.
+    let group = run_until(&mut pump, group.into_op(&md), deadline)
+        .unwrap()
+        .unwrap();
+    let cst = PdoLayout::cst();
+    for (i, sd) in group.iter(&md).enumerate() {
+        let want = if i == 0 {
+            (INPUT_LEN, OUTPUT_LEN)
+        } else {
+            (cst.input_len, cst.output_len)
+        };
+        assert_eq!(
+            (sd.inputs_raw().len(), sd.outputs_raw().len()),
+            want,
+            "SubDevice {i}"
+        );
+    }
+    for (i, e) in pump.wire.line.escs.iter_mut().enumerate() {
+        let l = e.pdo_layout().unwrap();
+        let mut b = [0u8; 64];
+        CstInputs {
+            position_actual_inc: 10 + i as i32,
+            cycle_echo: 3,
+            ..Default::default()
+        }
+        .write_layout(&l, &mut b);
+        e.set_inputs(&b[..l.input_len]);
+    }
+    for (i, sd) in group.iter(&md).enumerate() {
+        let l = if i == 0 { PdoLayout::rtmaster() } else { cst };
+        CstOutputs {
+            target_torque_inc: -(i as i32),
+            cycle_counter: 4,
+            ..Default::default()
+        }
+        .write_layout(&l, &mut sd.outputs_raw_mut());
+    }
+    let r = run_until(&mut pump, group.tx_rx(&md), deadline)
+        .unwrap()
+        .unwrap();
+    assert_eq!(r.working_counter, 3 * n as u16);
+    for (i, sd) in group.iter(&md).enumerate() {
+        let l = if i == 0 { PdoLayout::rtmaster() } else { cst };
+        let got = CstInputs::read_layout(&l, &sd.inputs_raw());
+        assert_eq!(got.position_actual_inc, 10 + i as i32);
+        assert_eq!(
+            got.cycle_echo,
+            if i == 0 { 3 } else { 0 },
+            "only 0x1A00 maps the echo"
+        );
+    }
+    for (i, e) in pump.wire.line.escs.iter().enumerate() {
+        let o = CstOutputs::read_layout(&e.pdo_layout().unwrap(), e.outputs().unwrap());
+        assert_eq!(o.target_torque_inc, -(i as i32));
+        assert_eq!(o.cycle_counter, if i == 0 { 4 } else { 0 });
+    }
+    assert_eq!(pump.counters.late_or_unknown, 0);
 }

@@ -279,3 +279,141 @@ fn a_silent_esc_leaves_the_frame_untouched() {
     let (_, wkc, _) = one(&mut l, Cmd::Brd, 0, regs::TYPE, &[0]);
     assert_eq!(wkc, 1);
 }
+
+/// Configure the two mailbox SyncManagers of device `i` as the SII declares them (ethercrab
+/// does so in INIT, `configure_mailbox_sms`).
+fn configure_mailboxes(l: &mut Line, i: u16) {
+    let st = 0x1000 + i;
+    for (n, start, control) in [
+        (
+            0u16,
+            device::MAILBOX_RECEIVE_START,
+            device::SM_MAILBOX_RECEIVE_CONTROL,
+        ),
+        (
+            1,
+            device::MAILBOX_SEND_START,
+            device::SM_MAILBOX_SEND_CONTROL,
+        ),
+    ] {
+        let mut b = [0u8; 8];
+        b[0..2].copy_from_slice(&start.to_le_bytes());
+        b[2..4].copy_from_slice(&device::MAILBOX_SIZE.to_le_bytes());
+        b[4] = control;
+        b[6] = 1;
+        assert_eq!(one(l, Cmd::Fpwr, st, 0x0800 + 8 * n, &b).1, 1);
+    }
+}
+
+fn line_with_coe(n: usize) -> Line {
+    let cfg = Config::default_config();
+    let mut l = line(n);
+    l.escs = l
+        .escs
+        .drain(..)
+        .enumerate()
+        .map(|(i, e)| e.with_coe(device::joint_dictionary(&cfg, i).unwrap()))
+        .collect();
+    l
+}
+
+const MBX_FULL: u8 = 1 << 3;
+
+#[test]
+fn mailbox_sync_managers_gate_the_buffers_by_their_full_flag() {
+    let mut l = line_with_coe(2);
+    addressed(&mut l);
+    configure_mailboxes(&mut l, 1);
+    let st = 0x1001;
+    let status = |l: &mut Line, sm: u16| one(l, Cmd::Fprd, st, 0x0805 + 8 * sm, &[0]).0[0];
+    let (rx, tx, size) = (
+        device::MAILBOX_RECEIVE_START,
+        device::MAILBOX_SEND_START,
+        usize::from(device::MAILBOX_SIZE),
+    );
+    assert_eq!(status(&mut l, 1) & MBX_FULL, 0, "send mailbox empty");
+    // Reading an empty send mailbox is refused: no working counter.
+    assert_eq!(one(&mut l, Cmd::Fprd, st, tx, &vec![0; size]).1, 0);
+    // An SDO upload of 0x1018:02 (product code), the whole mailbox written at once.
+    let mut req = vec![0u8; size];
+    crate::coe::upload_request(1, 0x1018, 2, &mut req);
+    assert_eq!(one(&mut l, Cmd::Fpwr, st, rx, &req).1, 1);
+    assert_eq!(l.escs[1].counters.mailbox_requests, 1, "served at once");
+    assert_eq!(
+        status(&mut l, 0) & MBX_FULL,
+        0,
+        "the firmware took the request"
+    );
+    assert_eq!(status(&mut l, 1) & MBX_FULL, MBX_FULL, "the response waits");
+    // A second request while the response waits is taken, but not served until it is read.
+    assert_eq!(one(&mut l, Cmd::Fpwr, st, rx, &req).1, 1);
+    assert_eq!(
+        status(&mut l, 0) & MBX_FULL,
+        MBX_FULL,
+        "receive mailbox full"
+    );
+    assert_eq!(
+        one(&mut l, Cmd::Fpwr, st, rx, &req).1,
+        0,
+        "a write into a full mailbox is refused"
+    );
+    let (resp, wkc, _) = one(&mut l, Cmd::Fprd, st, tx, &vec![0; size]);
+    assert_eq!(wkc, 1);
+    assert_eq!(resp[5] & 0x0F, 3, "a CoE reply");
+    assert_eq!(&resp[8..12], &[0x43, 0x18, 0x10, 0x02]);
+    assert_eq!(
+        u32::from_le_bytes(resp[12..16].try_into().unwrap()),
+        device::PRODUCT_CODE
+    );
+    // Reading its last byte emptied it, and the waiting request was served into it.
+    assert_eq!(l.escs[1].counters.mailbox_requests, 2);
+    assert_eq!(status(&mut l, 0) & MBX_FULL, 0);
+    let (again, wkc, _) = one(&mut l, Cmd::Fprd, st, tx, &vec![0; size]);
+    assert_eq!(wkc, 1);
+    assert_eq!(
+        again[5] >> 4,
+        (resp[5] >> 4) % 7 + 1,
+        "the device's next mailbox counter"
+    );
+    // Device 0's mailboxes are not configured: the same write is plain memory there.
+    assert_eq!(l.escs[0].counters.mailbox_requests, 0);
+}
+
+#[test]
+fn a_pdo_assignment_over_coe_changes_the_process_data_layout() {
+    let mut l = line_with_coe(1);
+    addressed(&mut l);
+    configure_mailboxes(&mut l, 0);
+    l.escs[0].set_al_status(2, 0); // PRE-OP
+    assert_eq!(
+        l.escs[0].pdo_layout(),
+        Some(crate::pdo::PdoLayout::rtmaster())
+    );
+    let size = usize::from(device::MAILBOX_SIZE);
+    let sdo = |l: &mut Line, index: u16, sub: u8, v: &[u8]| {
+        let mut req = vec![0u8; size];
+        crate::coe::expedited_download_request(1, index, sub, v, &mut req);
+        assert_eq!(
+            one(l, Cmd::Fpwr, 0x1000, device::MAILBOX_RECEIVE_START, &req).1,
+            1
+        );
+        let (resp, wkc, _) = one(
+            l,
+            Cmd::Fprd,
+            0x1000,
+            device::MAILBOX_SEND_START,
+            &vec![0; size],
+        );
+        assert_eq!(
+            (wkc, resp[8]),
+            (1, 0x60),
+            "download response for 0x{index:04X}:{sub}"
+        );
+    };
+    for (index, pdo) in [(0x1C12u16, 0x1601u16), (0x1C13, 0x1A01)] {
+        sdo(&mut l, index, 0, &[0]);
+        sdo(&mut l, index, 1, &pdo.to_le_bytes());
+        sdo(&mut l, index, 0, &[1]);
+    }
+    assert_eq!(l.escs[0].pdo_layout(), Some(crate::pdo::PdoLayout::cst()));
+}
