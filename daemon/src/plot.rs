@@ -30,13 +30,16 @@ pub struct Marker {
 }
 
 /// Series colours in order: the first series of every panel is blue, the second red, …
-pub const COLORS: [RGBColor; 6] = [
+/// (the sweep's line figures, `sweep/lines.rs`, draw with the same).
+pub const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
 ];
 
 pub const LEGEND_FONT_PX: f64 = 15.0;

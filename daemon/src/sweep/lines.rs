@@ -2,6 +2,7 @@
 //! cross at the top of the panel.
 
 use super::colors::{log_tick_label, short};
+use crate::plot::COLORS;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -21,17 +22,6 @@ pub struct LinePanel {
     /// Fixed y range (the divergence-time panel spans the run), else fitted to the data.
     pub y_range: Option<(f64, f64)>,
 }
-
-const COLORS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(23, 190, 207),
-    RGBColor(140, 86, 75),
-    RGBColor(127, 127, 127),
-];
 
 fn e(err: impl std::fmt::Display) -> String {
     err.to_string()
