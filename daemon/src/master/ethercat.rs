@@ -140,17 +140,18 @@ fn identity_mismatch(
     source: &str,
     at: &str,
     got: SiiIdentity,
-    want: SiiIdentity,
+    check: device::IdentityCheck,
 ) -> Option<String> {
+    let want = check.want;
     [
-        ("vendor_id", got.vendor_id, want.vendor_id),
-        ("product_code", got.product_code, want.product_code),
-        ("revision", got.revision, want.revision),
-        ("serial", got.serial, want.serial),
+        ("vendor_id", got.vendor_id, want.vendor_id, true),
+        ("product_code", got.product_code, want.product_code, true),
+        ("revision", got.revision, want.revision, check.revision),
+        ("serial", got.serial, want.serial, check.serial_and_name),
     ]
     .iter()
-    .find(|(_, g, w)| g != w)
-    .map(|(f, g, w)| {
+    .find(|(_, g, w, checked)| *checked && g != w)
+    .map(|(f, g, w, _)| {
         format!(
             "joint {name}: {source} {f} is 0x{g:08X} on {at} but 0x{w:08X} in the configuration"
         )
@@ -209,7 +210,7 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
             addresses[j] = sd.configured_address();
             let got = sd.identity();
             let name = cfg.joint_names().nth(j).unwrap_or("?");
-            let want = device::expected_identity(cfg, j).expect("joint in configuration");
+            let check = device::identity_check(cfg, j).expect("joint in configuration");
             let at = format!("SubDevice {j} (0x{:04X})", sd.configured_address());
             let sii = SiiIdentity {
                 vendor_id: got.vendor_id,
@@ -217,21 +218,21 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                 revision: got.revision,
                 serial: got.serial,
             };
-            let mut mismatch = identity_mismatch(name, "SII", &at, sii, want).or_else(|| {
-                (sd.name() != name)
+            let mut mismatch = identity_mismatch(name, "SII", &at, sii, check).or_else(|| {
+                (check.serial_and_name && sd.name() != name)
                     .then(|| format!("joint {name}: {at} is named {:?} in its SII", sd.name()))
             });
             // PRE-OP over CoE: the identity object, the PDO assignment and mapping.
-            let coe = run_until(
-                &mut pump,
-                setup::configure(&sd, Assignment::default()),
-                deadline,
-            )
-            .ok_or_else(|| fail(format!("joint {name}: CoE start-up timed out")))?;
+            let assign = Assignment {
+                rx: &cfg.bus.rx_pdos,
+                tx: &cfg.bus.tx_pdos,
+            };
+            let coe = run_until(&mut pump, setup::configure(&sd, assign), deadline)
+                .ok_or_else(|| fail(format!("joint {name}: CoE start-up timed out")))?;
             match coe {
                 Ok(c) => {
                     mismatch = mismatch
-                        .or_else(|| identity_mismatch(name, "CoE 0x1018", &at, c.identity, want));
+                        .or_else(|| identity_mismatch(name, "CoE 0x1018", &at, c.identity, check));
                     eprintln!(
                         "rtmaster: ethercat: joint {name} = {at} {:?}: PDOs {:04X?} / {:04X?}, \
                          {}{}",

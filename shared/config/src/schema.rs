@@ -321,6 +321,27 @@ pub struct BusConfig {
     /// Network interface of the EtherCAT segment (`bus.transport = "ethercat"`).
     #[serde(default)]
     pub interface: String,
+    /// EtherCAT: the RxPDOs (0x1C12) and TxPDOs (0x1C13) the master assigns over CoE in PRE-OP,
+    /// the same for every drive (empty: keep each drive's own assignment; docs/ethercat.md).
+    #[serde(default)]
+    pub rx_pdos: Vec<u16>,
+    #[serde(default)]
+    pub tx_pdos: Vec<u16>,
+    /// EtherCAT: the identity each drive must report, one per joint in bus order (empty: the
+    /// software drives', derived from the drive parameters; docs/ethercat.md).
+    #[serde(default)]
+    pub drive_identity: Vec<DriveIdentity>,
+}
+
+/// A real drive's identity as its SII and CoE object 0x1018 give it (ETG.1000.6 Table 68).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveIdentity {
+    pub vendor_id: u32,
+    pub product_code: u32,
+    /// Checked only if given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<u32>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -279,3 +279,49 @@ fn the_setpoint_hold_is_bounded_and_defaults_to_the_mean_of_8() {
     let c = with(|t| t.replace("hold_mean_of_setpoints = 8\n", "")).unwrap();
     assert_eq!(c.drive.hold_mean_of_setpoints, 8);
 }
+
+#[test]
+fn ethercat_pdo_assignment_and_drive_identities_are_checked_by_key() {
+    let bus = |extra: &str| {
+        with(|t| t.replace("interface = \"\"", &format!("interface = \"\"\n{extra}")))
+    };
+    let c = bus("rx_pdos = [0x1601]\ntx_pdos = [0x1A01]").unwrap();
+    assert_eq!(
+        (c.bus.rx_pdos.as_slice(), c.bus.tx_pdos.as_slice()),
+        (&[0x1601u16][..], &[0x1A01u16][..])
+    );
+    assert!(
+        Config::default_config().bus.drive_identity.is_empty(),
+        "software drives by default"
+    );
+    let e = bus("rx_pdos = [0x1A00]").unwrap_err().to_string();
+    assert!(
+        e.contains("bus.rx_pdos[0]") && e.contains("0x1A00") && e.contains("RxPDO"),
+        "{e}"
+    );
+    let e = bus("tx_pdos = [0x1A00, 0x1A01, 0x1A02, 0x1A03, 0x1A04]")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bus.tx_pdos") && e.contains("at most 4"), "{e}");
+    let one = "{ vendor_id = 0x2, product_code = 0x6002, revision = 0x10 }";
+    let e = bus(&format!("drive_identity = [{one}]"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bus.drive_identity") && e.contains("one per joint (6)"),
+        "{e}"
+    );
+    let six = [one; 6].join(", ");
+    let c = bus(&format!("drive_identity = [{six}]")).unwrap();
+    assert_eq!(c.bus.drive_identity[5].product_code, 0x6002);
+    assert_eq!(c.bus.drive_identity[0].revision, Some(0x10));
+    let back = Config::from_toml_str(&c.to_toml_string(), "roundtrip").unwrap();
+    assert_eq!(
+        back, c,
+        "written into every log's configuration, read back the same"
+    );
+    let e = bus("drive_identity = [{ vendor = 1 }]")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("vendor"), "{e}");
+}

@@ -308,7 +308,39 @@ impl Config {
             "bus.interface",
             "\"\"",
             "bus.transport = \"ethercat\" needs the network interface of the segment",
-        )
+        )?;
+        self.check_ethercat_keys(f)
+    }
+
+    /// `bus.rx_pdos`, `bus.tx_pdos` (at most 4 each, in the RxPDO / TxPDO ranges of ETG.1000.6
+    /// Table 67) and `bus.drive_identity` (empty or one per joint).
+    fn check_ethercat_keys(&self, f: &str) -> Check {
+        let b = &self.bus;
+        for (key, pdos, range, what) in [
+            (
+                "bus.rx_pdos",
+                &b.rx_pdos,
+                0x1600..=0x17FF,
+                "an RxPDO, 0x1600-0x17FF",
+            ),
+            (
+                "bus.tx_pdos",
+                &b.tx_pdos,
+                0x1A00..=0x1BFF,
+                "a TxPDO, 0x1A00-0x1BFF",
+            ),
+        ] {
+            let n = format!("{} PDOs", pdos.len());
+            require(pdos.len() <= 4, f, key, n, "must name at most 4")?;
+            for (i, p) in pdos.iter().enumerate() {
+                let (k, v) = (format!("{key}[{i}]"), format!("0x{p:04X}"));
+                require(range.contains(p), f, &k, v, &format!("must be {what}"))?;
+            }
+        }
+        let (ids, n) = (b.drive_identity.len(), self.joint_count());
+        let why = format!("must be empty or one per joint ({n}), in bus order");
+        let v = format!("{ids} entries");
+        require(ids == 0 || ids == n, f, "bus.drive_identity", v, &why)
     }
 
     fn check_realtime(&self, f: &str) -> Check {

@@ -50,14 +50,40 @@ fn fingerprint(cfg: &Config, in_leg: usize) -> u32 {
 }
 
 /// The identity joint `bus_index` must report. None if the configuration has no such joint.
+/// With `bus.drive_identity` (real drives) vendor and product code are the configured ones, and
+/// so is the revision if given (else the fingerprint, which [`IdentityCheck`] then ignores).
 pub fn expected_identity(cfg: &Config, bus_index: usize) -> Option<SiiIdentity> {
     let name = cfg.joint_names().nth(bus_index)?;
     let (_, in_leg) = cfg.find_joint(name)?;
+    let configured = cfg.bus.drive_identity.get(bus_index);
     Some(SiiIdentity {
-        vendor_id: VENDOR_ID,
-        product_code: PRODUCT_CODE,
-        revision: fingerprint(cfg, in_leg),
+        vendor_id: configured.map_or(VENDOR_ID, |c| c.vendor_id),
+        product_code: configured.map_or(PRODUCT_CODE, |c| c.product_code),
+        revision: configured
+            .and_then(|c| c.revision)
+            .unwrap_or_else(|| fingerprint(cfg, in_leg)),
         serial: bus_index as u32 + 1,
+    })
+}
+
+/// What the master checks of joint `bus_index`'s identity. The software drives: every field and
+/// the name (their serial is the bus position + 1, their order code the joint name). A real drive
+/// (`bus.drive_identity`): vendor and product code, the revision only if configured; its serial
+/// is its own and its order code its product's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IdentityCheck {
+    pub want: SiiIdentity,
+    pub revision: bool,
+    pub serial_and_name: bool,
+}
+
+pub fn identity_check(cfg: &Config, bus_index: usize) -> Option<IdentityCheck> {
+    let want = expected_identity(cfg, bus_index)?;
+    let configured = cfg.bus.drive_identity.get(bus_index);
+    Some(IdentityCheck {
+        want,
+        revision: configured.is_none_or(|c| c.revision.is_some()),
+        serial_and_name: configured.is_none(),
     })
 }
 
@@ -229,6 +255,22 @@ mod tests {
         other.drive.gear_ratio = 50.0;
         assert_ne!(expected_identity(&other, 0).unwrap().revision, a.revision);
         assert!(expected_identity(&cfg, cfg.joint_count()).is_none());
+        let check = identity_check(&cfg, 0).unwrap();
+        assert!(check.revision && check.serial_and_name);
+        // A real drive's configured identity: vendor and product, revision only if given.
+        let mut real = cfg.clone();
+        let id = |revision| rtmaster_config::DriveIdentity {
+            vendor_id: 2,
+            product_code: 0x6002,
+            revision,
+        };
+        real.bus.drive_identity = vec![id(None); cfg.joint_count()];
+        real.bus.drive_identity[1] = id(Some(0x10));
+        let c0 = identity_check(&real, 0).unwrap();
+        assert_eq!((c0.want.vendor_id, c0.want.product_code), (2, 0x6002));
+        assert!(!c0.revision && !c0.serial_and_name);
+        let c1 = identity_check(&real, 1).unwrap();
+        assert!(c1.revision && c1.want.revision == 0x10);
         let sii = joint_sii(&cfg, 1).unwrap();
         assert_eq!(sii.rxpdos[0].bits() as usize, OUTPUT_LEN * 8);
         assert_eq!(sii.txpdos[0].bits() as usize, INPUT_LEN * 8);

@@ -121,3 +121,62 @@ fn a_mapping_without_the_cst_objects_fails_start_up_naming_the_object() {
         "{e}"
     );
 }
+
+#[test]
+fn a_configured_pdo_assignment_is_written_and_read_back() {
+    let mut cfg = Config::default_config();
+    cfg.bus.rx_pdos = vec![pdo::RXPDO_CST_INDEX];
+    cfg.bus.tx_pdos = vec![pdo::TXPDO_CST_INDEX];
+    let board = Board::default();
+    let bus = start(&cfg, wire(&cfg, |_, _, _| {}), &board).expect("start-up");
+    for j in 0..cfg.joint_count() {
+        assert_eq!(bus.layouts[j], PdoLayout::cst(), "joint {j}");
+    }
+    // The drives hold it: their own dictionaries say so.
+    for e in &bus.pump.wire.line.escs {
+        let od = e.object_dictionary().unwrap();
+        assert_eq!(
+            (od.assigned(0x1C12), od.assigned(0x1C13)),
+            (vec![0x1601], vec![0x1A01])
+        );
+    }
+    // An assignment the drive refuses (no such PDO) fails start-up with the SDO abort.
+    let mut bad = cfg.clone();
+    bad.bus.rx_pdos = vec![0x1605];
+    let e = start(&bad, wire(&bad, |_, _, _| {}), &Board::default())
+        .err()
+        .expect("refused");
+    assert!(
+        e.contains("CoE PDO assignment 0x1C12 = [1605]") && e.contains("0x06090030"),
+        "{e}"
+    );
+}
+
+#[test]
+fn real_drives_identities_come_from_the_configuration() {
+    let mut cfg = Config::default_config();
+    let id = |product_code, revision| rtmaster_shared::config::DriveIdentity {
+        vendor_id: 0x0000_0002,
+        product_code,
+        revision,
+    };
+    cfg.bus.drive_identity = vec![id(0x6002, None); cfg.joint_count()];
+    // The software drives report what is configured (their serials and names are not checked).
+    let board = Board::default();
+    start(&cfg, wire(&cfg, |_, _, _| {}), &board).expect("start-up");
+    assert!(board.identity_errors.lock().unwrap().is_empty());
+    // A drive of another product is refused by name, from its SII first.
+    let mut other = cfg.clone();
+    other.bus.drive_identity[4] = id(0x6003, Some(7));
+    let board = Board::default();
+    let _bus = start(&other, wire(&cfg, |_, _, _| {}), &board).expect("start-up");
+    let errors = board.identity_errors.lock().unwrap().clone();
+    let name = cfg.joint_names().nth(4).unwrap();
+    assert_eq!(
+        errors,
+        [format!(
+            "joint {name}: SII product_code is 0x00006002 on SubDevice 4 (0x1004) but 0x00006003 \
+             in the configuration"
+        )]
+    );
+}
