@@ -107,6 +107,8 @@ struct Segment {
     prev_cycle: u64,
     /// The master's cycle counter (0x2001) in the outputs last published (None: none yet).
     last_counter: Option<u16>,
+    /// When the segment last published a frame to the joints (None: never).
+    last_publish_ns: Option<u64>,
     period_ns: u64,
     lockstep: bool,
     hold_ns: u64,
@@ -190,14 +192,28 @@ impl Segment {
     /// through (`joint-emulator/src/joint.rs`, as on the iceoryx2 bus), not as one period: else
     /// the joint's time falls behind the master's grid by a period at every skipped deadline, and
     /// every sample after it is labelled a period late. At least 1 (a publish with the same
-    /// outputs, e.g. an AL request forwarded in start-up, is a frame of its own).
+    /// outputs, e.g. an AL request forwarded in start-up, is a frame of its own). Drives whose
+    /// PDOs carry no counter (`--no-echo`) go by the clock in realtime instead, as a real drive's
+    /// physics does: the periods elapsed since the last publish, rounded (1 in lockstep).
     fn master_cycles_since_last_publish(&mut self) -> u64 {
         let counter = self.line.escs[..self.n]
             .iter()
             .map(|e| outputs_of(e).cycle_counter)
             .find(|&c| c != 0);
+        let now = monotonic_ns();
+        let by_clock = match self.last_publish_ns {
+            Some(t) if !self.lockstep => {
+                (now.saturating_sub(t) + self.period_ns / 2) / self.period_ns
+            }
+            _ => 1,
+        };
+        self.last_publish_ns = Some(now);
+        let unmapped = self.line.escs[..self.n]
+            .iter()
+            .all(|e| e.pdo_layout().is_none_or(|l| l.cycle_counter.is_none()));
         let advance = match (self.last_counter, counter) {
             (Some(from), Some(to)) => pdo::counter_advance(from, to).max(1),
+            (_, None) if unmapped => by_clock.max(1),
             _ => 1,
         };
         if counter.is_some() {
@@ -413,6 +429,7 @@ pub fn main(args: SegmentArgs) -> Result<(), String> {
         hold_ns: args.pdi_wait_us * 1000,
         prev_cycle: 0,
         last_counter: None,
+        last_publish_ns: None,
         answered: [None; MAX_JOINTS],
         counters: [[0; MAX_JOINTS]; ECHO_RING],
         al_pending_since: None,
