@@ -180,3 +180,29 @@ fn real_drives_identities_come_from_the_configuration() {
         )]
     );
 }
+
+#[test]
+fn a_drive_whose_rxpdo_lacks_the_mode_gets_cst_over_sdo() {
+    let cfg = Config::default_config();
+    let board = Board::default();
+    // Every drive's 0x1600 maps no 0x6060: the master must write modes of operation itself.
+    let w = wire(&cfg, |_, _, od| {
+        let entries: Vec<u32> = pdo::RXPDO
+            .iter()
+            .filter(|e| e.index != 0x6060)
+            .map(coe::mapping_value)
+            .collect();
+        od.array_u32(0x1600, coe::Access::ReadOnly, &entries);
+    });
+    let bus = start(&cfg, w, &board).expect("start-up");
+    for (j, e) in bus.pump.wire.line.escs.iter().enumerate() {
+        let od = e.object_dictionary().unwrap();
+        assert_eq!(
+            od.get(0x6060, 0).unwrap().value,
+            [10],
+            "0x6060 of drive {j}"
+        );
+        assert_eq!(bus.layouts[j].modes_of_operation, None);
+        assert_eq!(bus.layouts[j].output_len, pdo::OUTPUT_LEN - 1);
+    }
+}
