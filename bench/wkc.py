@@ -3,14 +3,17 @@
 
   bench/wkc.py SESSION [RTMASTER [SPIKES]]    default RTMASTER: target/release/rtmaster
 
-`rtmaster inspect --json` counts every logged cycle, including the start-up cycles before every
-joint's emulator is running (`launch` starts them after the bus exists, while the loop already
-runs): those are ZERO or INCOMPLETE by construction. This script reads the session's
-/rtmaster/cycle_timing topic (`rtmaster inspect SESSION --csv FILE --topic /rtmaster/cycle_timing`)
-and splits it at the first COMPLETE cycle:
+The split is `rtmaster inspect --json`'s `wkc_steady` (daemon/src/inspect/wkc.rs, the one rule
+`launch`'s and `run`'s summaries and `inspect` use): `launch` starts the emulators after the bus
+exists, while the loop already runs, so the first cycles are ZERO or INCOMPLETE by construction.
 
-- start-up: the cycles before every joint had answered one frame together (reported, not hidden);
+- start-up: the cycles before the first COMPLETE one (every joint answered one frame together),
+  reported, not hidden;
 - steady state: every cycle from there to the end, shutdown included.
+
+This script takes `wkc_steady.from_cycle` from inspect and only classes the steady-state misses,
+reading the session's /rtmaster/cycle_timing topic (`rtmaster inspect SESSION --csv FILE --topic
+/rtmaster/cycle_timing`); its counts equal inspect's (checked below: it exits 1 if not).
 
 Each steady-state miss (INCOMPLETE or ZERO) is classed by what the master itself saw around it:
 `stall` if a wake-up of the RT thread within 2 cycles before it was at least half a period late
@@ -52,8 +55,12 @@ def main():
             if m:
                 lat_ns, ts_ns = int(m.group(1)) * 1000, int(m.group(2)) * 1000
                 spikes.append((ts_ns - lat_ns, ts_ns))
-    meta = json.loads(subprocess.run([rtmaster, "inspect", session, "--json"], check=True,
-                                     capture_output=True, text=True).stdout)["metadata"]
+    summary = json.loads(subprocess.run([rtmaster, "inspect", session, "--json"], check=True,
+                                        capture_output=True, text=True).stdout)
+    meta = summary["metadata"]
+    if "wkc_steady" not in summary:
+        sys.exit(f"wkc.py: {rtmaster} inspect has no wkc_steady (older build): pass a newer RTMASTER")
+    split = summary["wkc_steady"]
     wall_to_mono = int(meta["start_mono_ns"]) - int(meta["start_wall_ns"])
     period_us = None
     cycles = [int(r["cycle"]) for r in rows]
@@ -64,7 +71,8 @@ def main():
         period_us = sorted(steps)[len(steps) // 2] / 1000 if steps else None
     verdicts = [int(r["wkc_verdict"]) for r in rows]
     wake = [float(r["wake_latency_us"]) for r in rows]
-    first = next((i for i, v in enumerate(verdicts) if v == COMPLETE), len(rows))
+    from_cycle = split["from_cycle"]
+    first = next((i for i, k in enumerate(cycles) if k == from_cycle), len(rows))
     startup = verdicts[:first]
     steady = verdicts[first:]
     misses = {"stall": 0, "other": 0}
@@ -82,6 +90,9 @@ def main():
         if not stalled and len(other_cycles) < 20:
             other_cycles.append(cycles[i])
     n = len(steady)
+    if [steady.count(ZERO), steady.count(INCOMPLETE), steady.count(COMPLETE)] != \
+            [split["zero"], split["incomplete"], split["complete"]]:
+        sys.exit(f"wkc.py: the cycle_timing rows disagree with inspect's wkc_steady {split}")
     print(json.dumps({
         "session": session,
         "period_us": period_us,

@@ -6,7 +6,9 @@
 //! `--json` keys (stable): `files[] {path, complete, messages, error}`, `complete`, `metadata`,
 //! `duration_s`, `cycles_logged`, `first_cycle`, `last_cycle`, `cycles_missing`, `gaps`,
 //! `messages_per_topic`, `log_drops_total`, `wkc_complete`, `wkc_incomplete`, `wkc_zero`,
-//! `missed_deadlines_total`, `wake_latency_us`/`compute_us`/`round_trip_us`
+//! `wkc_steady {from_cycle, complete, incomplete, zero, complete_pct, startup {cycles, zero,
+//! incomplete, complete}}` (start-up counted apart, [`wkc`]), `missed_deadlines_total`,
+//! `wake_latency_us`/`compute_us`/`round_trip_us`
 //! `{p50, p99, p99_9, max}`, `events[] {time_s, cycle, level, kind, text}`, `decode_errors`,
 //! `tracking {cycles, duration_s, joints[] {joint, rms_error_mdeg, rms_error_transient_mdeg,
 //! rms_velocity_error_deg_s, gain_at_0_5_s_kgm2, gain_end_kgm2, peak_error_mdeg,
@@ -25,6 +27,7 @@ pub mod recover;
 pub mod salvage;
 pub mod sessions;
 pub mod summary;
+pub mod wkc;
 
 pub use load::{Log, LogInfo, Msg, Window, load, scan};
 pub use recover::{RecoverArgs, recover};

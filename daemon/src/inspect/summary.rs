@@ -1,12 +1,13 @@
 //! The numbers `rtmaster inspect` prints (and `--json` emits with these keys).
 
 use super::load::{Log, LogInfo, Msg, Window, scan};
+use super::wkc::WkcSplit;
 use rtmaster_shared::cdr::decode::ControllerStateMsg;
 use rtmaster_shared::cdr::decode::{CycleTimingMsg, LogMsg};
 use rtmaster_shared::cdr::schema::topic;
 use rtmaster_shared::config::Config;
 use rtmaster_shared::metrics::{TrackingAccumulator, TrackingTable};
-use rtmaster_shared::record::JointCycle;
+use rtmaster_shared::record::{JointCycle, WkcVerdict};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -87,6 +88,9 @@ pub struct Summary {
     pub wkc_complete: u64,
     pub wkc_incomplete: u64,
     pub wkc_zero: u64,
+    /// The same cycles, start-up counted apart: the rule of `launch`'s summary (`inspect/wkc.rs`).
+    #[serde(serialize_with = "wkc_json")]
+    pub wkc_steady: WkcSplit,
     pub missed_deadlines_total: u64,
     pub wake_latency_us: Percentiles,
     pub compute_us: Percentiles,
@@ -94,6 +98,10 @@ pub struct Summary {
     pub events: Vec<EventLine>,
     pub decode_errors: Vec<String>,
     pub tracking: TrackingTable,
+}
+
+fn wkc_json<S: serde::Serializer>(w: &WkcSplit, s: S) -> Result<S::Ok, S::Error> {
+    w.json().serialize(s)
 }
 
 /// Joint records rebuilt from the logged state, for the shared tracking computation.
@@ -139,6 +147,8 @@ pub struct Builder {
     cycles: Vec<u64>,
     stamps: Option<(u64, u64)>,
     wkc: [u64; 3],
+    /// (cycle, verdict) of every timing record: split at the first COMPLETE one at the end.
+    verdicts: Vec<(u64, WkcVerdict)>,
     drops_max: u64,
     deadlines_max: u64,
     wake_us: Vec<f64>,
@@ -161,6 +171,7 @@ impl Builder {
             cycles: Vec::new(),
             stamps: None,
             wkc: [0; 3],
+            verdicts: Vec::new(),
             drops_max: 0,
             deadlines_max: 0,
             wake_us: Vec::new(),
@@ -206,6 +217,8 @@ impl Builder {
         if let Some(n) = self.wkc.get_mut(t.wkc_verdict as usize) {
             *n += 1;
         }
+        self.verdicts
+            .push((t.cycle, WkcVerdict::from_u8(t.wkc_verdict)));
         self.drops_max = self.drops_max.max(t.log_drops_total as u64);
         self.deadlines_max = self.deadlines_max.max(t.missed_deadlines_total as u64);
         self.wake_us.push(t.wake_latency_us);
@@ -266,6 +279,7 @@ impl Builder {
             wkc_complete: self.wkc[2],
             wkc_incomplete: self.wkc[1],
             wkc_zero: self.wkc[0],
+            wkc_steady: WkcSplit::of(self.verdicts),
             missed_deadlines_total: self.deadlines_max,
             wake_latency_us: percentiles(self.wake_us.into_iter()),
             compute_us: percentiles(self.compute_us.into_iter()),
@@ -312,6 +326,13 @@ pub fn summarise_path(path: &Path, window: Window) -> Result<Summary, String> {
         });
     }
     Ok(summary)
+}
+
+/// The steady-state split, as `launch` prints it.
+fn out_wkc(line: &mut impl FnMut(String), w: &WkcSplit) {
+    for l in w.render().lines() {
+        line(l.to_string());
+    }
 }
 
 fn level_name(level: u8) -> &'static str {
@@ -413,6 +434,7 @@ pub fn render(s: &Summary) -> String {
         "log drops {}   WKC complete {} incomplete {} zero {}   deadline misses {}",
         s.log_drops_total, s.wkc_complete, s.wkc_incomplete, s.wkc_zero, s.missed_deadlines_total
     ));
+    out_wkc(&mut line, &s.wkc_steady);
     line(format!("wake-up latency  {}", pct(&s.wake_latency_us)));
     line(format!("compute time     {}", pct(&s.compute_us)));
     line(format!("round trip       {}", pct(&s.round_trip_us)));

@@ -107,6 +107,7 @@ pub fn summary(
             "compute_us": quantiles(&s.compute_ns),
             "missed_deadlines": s.missed_deadlines,
             "wkc": {"complete": s.wkc[0], "incomplete": s.wkc[1], "zero": s.wkc[2]},
+            "wkc_steady": s.wkc_split.json(),
             "page_faults_steady": {"minor": s.faults_steady.minor, "major": s.faults_steady.major},
             "page_faults_loop": {"minor": s.faults_loop.minor, "major": s.faults_loop.major},
             "allocator_calls_steady": s.alloc_system_calls,

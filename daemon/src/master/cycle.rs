@@ -109,6 +109,8 @@ pub struct RtOutcome {
     pub faults_loop: PageFaults,
     /// The controller fault that ended the run, if one did.
     pub fault: Option<ControllerFault>,
+    /// The working counter, start-up counted apart (`daemon/src/inspect/wkc.rs`).
+    pub wkc: rtmaster::inspect::wkc::WkcSplit,
 }
 
 /// Where the session is. Quick stop is a phase of its own: the others hold while a joint is out.
@@ -604,6 +606,7 @@ impl<'a, T: Transport> Master<'a, T> {
             WkcVerdict::Zero => &self.board.wkc_zero,
         }
         .fetch_add(1, Relaxed);
+        self.out.wkc.observe(self.k, judged.verdict);
         self.judged = judged;
     }
 

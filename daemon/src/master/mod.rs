@@ -274,6 +274,8 @@ pub struct RunSummary {
     pub wall_s: f64,
     pub control_wall_s: f64,
     pub wkc: [u64; 3],
+    /// The same cycles, start-up counted apart (the steady state from the first COMPLETE one).
+    pub wkc_split: rtmaster::inspect::wkc::WkcSplit,
     pub missed_deadlines: u64,
     pub latency_ns: [u64; 4],
     pub round_trip_ns: [u64; 4],
@@ -398,6 +400,7 @@ impl RunSummary {
             self.missed_deadlines,
             self.log_drops
         );
+        s += &self.wkc_split.render();
         if self.clock == ClockMode::Realtime {
             s += &format!(
                 "wake latency p50 {:.0} / p99 {:.0} / p99.9 {:.0} / max {:.0} µs\n\
@@ -779,6 +782,7 @@ pub fn start(
                     b.wkc_incomplete.load(Relaxed),
                     b.wkc_zero.load(Relaxed),
                 ],
+                wkc_split: out.wkc,
                 missed_deadlines: b.missed_deadlines.load(Relaxed),
                 latency_ns: q(&b.latency),
                 round_trip_ns: q(&b.round_trip),
