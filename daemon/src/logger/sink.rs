@@ -28,9 +28,22 @@ struct CountingFile {
     size: Arc<AtomicU64>,
 }
 
+/// Most bytes one `write` syscall hands the kernel. The kernel (`CONFIG_PREEMPT_NONE` on the VM)
+/// does not preempt a buffered write for the joints' SCHED_FIFO emulators, which share the
+/// logger's CPU: one 240-KiB flush held it for up to 480 µs at a stretch and silenced whole
+/// 4-kHz cycles (docs/performance.md, "The logger's write held the joints' CPU"). Between two
+/// slices the thread is back in user space, where a woken emulator takes the CPU at once.
+pub const WRITE_SLICE_BYTES: usize = 8 << 10;
+
+/// `write_all` in slices of at most [`WRITE_SLICE_BYTES`].
+fn write_sliced(file: &mut File, data: &[u8]) -> io::Result<()> {
+    data.chunks(WRITE_SLICE_BYTES)
+        .try_for_each(|slice| file.write_all(slice))
+}
+
 impl CountingFile {
     fn flush_buf(&mut self) -> io::Result<()> {
-        self.file.write_all(&self.buf)?;
+        write_sliced(&mut self.file, &self.buf)?;
         self.buf.clear();
         Ok(())
     }
@@ -42,7 +55,7 @@ impl Write for CountingFile {
             self.flush_buf()?;
         }
         if data.len() >= self.buf.capacity() {
-            self.file.write_all(data)?;
+            write_sliced(&mut self.file, data)?;
         } else {
             self.buf.extend_from_slice(data);
         }
