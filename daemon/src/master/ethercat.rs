@@ -205,7 +205,8 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         }
         let mut addresses = [0u16; MAX_JOINTS];
         let mut verdict = [identity::UNKNOWN; MAX_JOINTS];
-        let mut coe_layout: [Option<PdoLayout>; MAX_JOINTS] = [None; MAX_JOINTS];
+        // Each joint's layout, from its mapping over CoE or, without CoE, from its SII.
+        let mut found = [PdoLayout::default(); MAX_JOINTS];
         for (j, sd) in group.iter(md).enumerate() {
             addresses[j] = sd.configured_address();
             let got = sd.identity();
@@ -250,9 +251,15 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
                             ""
                         }
                     );
-                    coe_layout[j] = Some(c.layout);
+                    found[j] = c.layout;
                 }
-                Err(SetupError::NoMailbox) => {}
+                Err(SetupError::NoMailbox) => {
+                    // No CoE: the mapping from the SII's PDO categories.
+                    let l = run_until(&mut pump, setup::sii_layout(&sd, md), deadline)
+                        .ok_or_else(|| fail(format!("joint {name}: SII read timed out")))?
+                        .map_err(|e| fail(format!("joint {name}: {e}")))?;
+                    found[j] = l;
+                }
                 Err(SetupError::Failed(e)) => return Err(fail(format!("joint {name}: {e}"))),
             }
             verdict[j] = match mismatch {
@@ -277,25 +284,14 @@ impl<'a, W: Wire + 'static> EthercatBus<'a, W> {
         let mut inputs_len = 0;
         for (j, sd) in group.iter(md).enumerate() {
             let (i, o) = (sd.inputs_raw().len(), sd.outputs_raw().len());
-            let layout = match coe_layout[j] {
-                Some(l) if (l.input_len, l.output_len) == (i, o) => l,
-                Some(l) => {
-                    return Err(fail(format!(
-                        "SubDevice {j} maps {i} input and {o} output bytes; its PDO mapping \
-                         over CoE says {} and {}",
-                        l.input_len, l.output_len
-                    )));
-                }
-                None => setup::layout_from_sizes(i, o).ok_or_else(|| {
-                    let (rt, cst) = (PdoLayout::rtmaster(), PdoLayout::cst());
-                    fail(format!(
-                        "SubDevice {j} maps {i} input and {o} output bytes and has no CoE to say \
-                         how; without CoE the master knows the CST layouts of {} and {} or {} \
-                         and {} bytes (docs/ethercat.md, \"PDO layout\")",
-                        rt.input_len, rt.output_len, cst.input_len, cst.output_len
-                    ))
-                })?,
-            };
+            let layout = found[j];
+            if (layout.input_len, layout.output_len) != (i, o) {
+                return Err(fail(format!(
+                    "SubDevice {j} maps {i} input and {o} output bytes; its PDO mapping says {} \
+                     and {}",
+                    layout.input_len, layout.output_len
+                )));
+            }
             layouts[j] = layout;
             input_at[j] = inputs_len;
             inputs_len += i;

@@ -18,7 +18,7 @@ use crate::pdo::PdoLayout;
 use crate::sii::{PdoEntry, SiiIdentity};
 use core::ops::Deref;
 use ethercrab::error::{Error, MailboxError};
-use ethercrab::{SubDevice, SubDeviceRef};
+use ethercrab::{MainDevice, SubDevice, SubDeviceRef};
 
 /// CiA 402 modes of operation: cyclic synchronous torque.
 pub const MODE_CST: i8 = 10;
@@ -148,10 +148,20 @@ pub async fn configure<S: Deref<Target = SubDevice>>(
     })
 }
 
-/// The layout of a device without CoE, from the sizes ethercrab found in its SII: the master
-/// cannot see its mapping, only recognise the two layouts by their size.
-pub fn layout_from_sizes(inputs: usize, outputs: usize) -> Option<PdoLayout> {
-    [PdoLayout::rtmaster(), PdoLayout::cst()]
-        .into_iter()
-        .find(|l| (l.input_len, l.output_len) == (inputs, outputs))
+/// The layout of a device without CoE, from the PDO categories of its SII (the PDOs assigned to
+/// its process-data SyncManagers, as ethercrab sizes them).
+pub async fn sii_layout<S: Deref<Target = SubDevice>>(
+    sd: &SubDeviceRef<'_, S>,
+    md: &MainDevice<'_>,
+) -> Result<PdoLayout, String> {
+    let size = sd
+        .eeprom_size(md)
+        .await
+        .map_err(|e| format!("SII size: {e}"))?;
+    let mut image = vec![0u8; size.min(usize::from(u16::MAX))];
+    sd.eeprom_read_raw(md, 0, &mut image)
+        .await
+        .map_err(|e| format!("SII read: {e}"))?;
+    let (rx, tx) = crate::sii::assigned_pdo_entries(&image);
+    PdoLayout::new(&rx, &tx).map_err(|e| format!("its SII's PDOs do not carry the CST layout: {e}"))
 }

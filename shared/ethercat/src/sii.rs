@@ -270,6 +270,42 @@ pub fn categories(image: &[u8]) -> Vec<(u16, Vec<u8>)> {
     out
 }
 
+/// The PDO entries an image assigns to its process-data SyncManagers, as ethercrab's EEPROM path
+/// sizes them (`configure_pdos_eeprom`: the PDOs whose SM is each SM of that type): (outputs from
+/// the RxPDO category into SMs of type 3, inputs from the TxPDO category into SMs of type 4).
+pub fn assigned_pdo_entries(image: &[u8]) -> (Vec<PdoEntry>, Vec<PdoEntry>) {
+    let cats = categories(image);
+    let sm_types: Vec<u8> = cats
+        .iter()
+        .filter(|(t, _)| *t == category::SYNC_MANAGER)
+        .flat_map(|(_, d)| d.chunks_exact(8).map(|e| e[7]))
+        .collect();
+    let entries = |cat: u16, sm_type: u8| -> Vec<PdoEntry> {
+        let mut out = Vec::new();
+        for (_, d) in cats.iter().filter(|(t, _)| *t == cat) {
+            let mut at = 0;
+            while at + 8 <= d.len() {
+                let (n, sm) = (usize::from(d[at + 2]), usize::from(d[at + 3]));
+                let items = d.get(at + 8..at + 8 + 8 * n).unwrap_or(&[]);
+                if sm_types.get(sm) == Some(&sm_type) {
+                    out.extend(items.chunks_exact(8).map(|e| PdoEntry {
+                        index: u16::from_le_bytes([e[0], e[1]]),
+                        subindex: e[2],
+                        data_type: e[4],
+                        bits: e[5],
+                    }));
+                }
+                at += 8 + 8 * n;
+            }
+        }
+        out
+    };
+    (
+        entries(category::RXPDO, sm_type::OUTPUTS),
+        entries(category::TXPDO, sm_type::INPUTS),
+    )
+}
+
 /// The identity words of an image.
 pub fn identity(image: &[u8]) -> SiiIdentity {
     let u32_at = |w: usize| {
@@ -361,5 +397,9 @@ mod tests {
         assert_eq!(&cats[5].1[0..4], &[0x00, 0x16, 1, 0]);
         assert_eq!(&cats[5].1[8..14], &[0x40, 0x60, 0, 0, 6, 16]);
         assert!(img[0x30..0x3A].iter().all(|&b| b == 0), "no mailbox");
+        // The RxPDO is assigned to SM0, of type outputs: its entry is the outputs'.
+        let (rx, tx) = assigned_pdo_entries(&img);
+        assert_eq!((rx.len(), tx.len()), (1, 0));
+        assert_eq!((rx[0].index, rx[0].bits, rx[0].data_type), (0x6040, 16, 6));
     }
 }

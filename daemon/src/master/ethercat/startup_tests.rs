@@ -206,3 +206,47 @@ fn a_drive_whose_rxpdo_lacks_the_mode_gets_cst_over_sdo() {
         assert_eq!(bus.layouts[j].output_len, pdo::OUTPUT_LEN - 1);
     }
 }
+
+/// A drive without a mailbox (its SII declares none, process data on SM0/SM1): no CoE.
+fn without_mailbox(sii: &mut SiiDescription) {
+    use rtmaster_ethercat::sii::sm_type;
+    sii.mailbox = None;
+    sii.sync_managers
+        .retain(|sm| matches!(sm.sm_type, sm_type::OUTPUTS | sm_type::INPUTS));
+    sii.rxpdos[0].sm = 0;
+    sii.txpdos[0].sm = 1;
+}
+
+#[test]
+fn a_drive_without_coe_is_laid_out_from_its_sii() {
+    let cfg = Config::default_config();
+    let n = cfg.joint_count();
+    for echo in [true, false] {
+        let escs = (0..n)
+            .map(|i| {
+                let mut sii = device::joint_sii(&cfg, i).unwrap();
+                let mut od = device::joint_dictionary(&cfg, i).unwrap();
+                if !echo {
+                    device::without_echo(&mut sii, &mut od);
+                }
+                without_mailbox(&mut sii);
+                let at = LinePosition {
+                    index: i as u16,
+                    last: i + 1 == n,
+                };
+                Esc::new(sii.image(), at, AlOwner::Emulated)
+            })
+            .collect();
+        let board = Board::default();
+        let bus = start(&cfg, Loopback::new(Line::new(escs)), &board).expect("start-up");
+        let want = if echo {
+            PdoLayout::rtmaster()
+        } else {
+            PdoLayout::cst()
+        };
+        for j in 0..n {
+            assert_eq!(bus.layouts[j], want, "joint {j}, echo {echo}");
+        }
+        assert!(board.identity_errors.lock().unwrap().is_empty());
+    }
+}
