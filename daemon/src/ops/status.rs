@@ -32,8 +32,32 @@ fn us(ns: u64) -> String {
     format!("{:.0}", ns as f64 / 1000.0)
 }
 
-/// The human snapshot, every line at most `width` columns (paths and settings wrap).
+/// The human snapshot, every line at most `width` columns (paths and settings wrap): the
+/// daemon's lines, the joints' states, their counters, then each joint's real-time settings.
 pub fn render(r: &StatusReply, width: usize) -> String {
+    let nw = r
+        .joints()
+        .iter()
+        .map(|j| name(j).chars().count())
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    let mut s = render_daemon(r, width);
+    s.push('\n');
+    s += &render_states(r, nw);
+    s.push('\n');
+    s += &render_counters(r, nw);
+    for j in r.joints() {
+        let rt = read_fixed_str(&j.rt_settings);
+        if !rt.is_empty() {
+            s += &wrap(&format!("rt {}: ", name(j)), rt, width, 4);
+        }
+    }
+    s
+}
+
+/// Phase, clock, bus verdicts, timing, page faults, the log file and the RT settings.
+fn render_daemon(r: &StatusReply, width: usize) -> String {
     let mut s = format!(
         "rtmaster pid {}, session {:016x}: {}\n",
         r.pid,
@@ -88,15 +112,13 @@ pub fn render(r: &StatusReply, width: usize) -> String {
     }
     s += &wrap("log: ", read_fixed_str(&r.log_path), width, 5);
     s += &wrap("rt: ", read_fixed_str(&r.rt_settings), width, 4);
-    let nw = r
-        .joints()
-        .iter()
-        .map(|j| name(j).chars().count())
-        .max()
-        .unwrap_or(5)
-        .max(5);
-    s.push('\n');
-    s += &row(&[
+    s
+}
+
+/// One row a joint: AL and CiA 402 states, AL status and error codes (`-` until it answered), a
+/// note; `nw` is the joint column's width.
+fn render_states(r: &StatusReply, nw: usize) -> String {
+    let mut s = row(&[
         ("joint", nw, false),
         ("AL", 11, false),
         ("CiA 402", 22, false),
@@ -122,8 +144,12 @@ pub fn render(r: &StatusReply, width: usize) -> String {
             (&note(j), 0, false),
         ]);
     }
-    s.push('\n');
-    s += &row(&[
+    s
+}
+
+/// One row a joint: misses, losses, recoveries and rejected frames.
+fn render_counters(r: &StatusReply, nw: usize) -> String {
+    let mut s = row(&[
         ("joint", nw, false),
         ("misses now", 10, true),
         ("misses", 9, true),
@@ -140,12 +166,6 @@ pub fn render(r: &StatusReply, width: usize) -> String {
             (&j.recoveries.to_string(), 9, true),
             (&j.rejected_frames.to_string(), 9, true),
         ]);
-    }
-    for j in r.joints() {
-        let rt = read_fixed_str(&j.rt_settings);
-        if !rt.is_empty() {
-            s += &wrap(&format!("rt {}: ", name(j)), rt, width, 4);
-        }
     }
     s
 }
