@@ -3,6 +3,7 @@
 
 use super::colors::{log_tick_label, short};
 use crate::plot::COLORS;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -78,89 +79,110 @@ pub fn draw(
         .zip(panels)
         .enumerate()
     {
-        let (x0, x1, mut y0, mut y1) = bounds(panel);
-        if let Some((lo, hi)) = panel.y_range {
-            (y0, y1) = (lo, hi + 0.1 * (hi - lo));
-        }
         // Legend on the right, outside the data.
         let (plot, legend) = area.split_horizontally(670);
-        let mut chart = ChartBuilder::on(&plot)
-            .margin(8)
-            .x_label_area_size(38)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(e)?;
-        let log = panel.log;
-        let yf = |v: &f64| {
-            if log { log_tick_label(*v) } else { short(*v) }
-        };
-        let mut mesh = chart.configure_mesh();
-        // Grid lines cost more PNG bytes than they help a reader here: ticks only.
-        mesh.disable_x_mesh();
-        if log {
-            // Many candidate ticks, labelled only where 10^v is 1, 2 or 5 × 10^k.
-            mesh.y_labels(60).disable_y_mesh();
-        }
-        mesh.x_desc(x_label)
-            .y_desc(panel.y_label.as_str())
-            .y_label_formatter(&yf)
-            .label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 14))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(e)?;
-        let top_y = y1 - 0.04 * (y1 - y0);
-        for (i, l) in panel.lines.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
-            let ty = |y: f64| if log { y.log10() } else { y };
-            // Consecutive defined points form one stroke.
-            let mut run: Vec<(f64, f64)> = Vec::new();
-            let mut strokes = Vec::new();
-            for &(x, y) in &l.points {
-                match y.filter(|y| y.is_finite() && (!log || *y > 0.0)) {
-                    Some(y) => run.push((x, ty(y))),
-                    None => strokes.push(std::mem::take(&mut run)),
-                }
-            }
-            strokes.push(run);
-            for s in strokes.iter().filter(|s| !s.is_empty()) {
-                chart
-                    .draw_series(LineSeries::new(s.iter().copied(), color.stroke_width(2)))
-                    .map_err(e)?;
-                chart
-                    .draw_series(s.iter().map(|&p| Circle::new(p, 2, color.filled())))
-                    .map_err(e)?;
-            }
-            if l.mark_missing {
-                chart
-                    .draw_series(
-                        l.points
-                            .iter()
-                            .filter(|p| p.1.is_none())
-                            .map(|&(x, _)| Cross::new((x, top_y), 5, color.stroke_width(2))),
-                    )
-                    .map_err(e)?;
-            }
-        }
+        draw_panel(&plot, x_label, panel)?;
         // One legend, beside the first panel: every panel has the same lines.
-        for (i, l) in panel.lines.iter().enumerate().filter(|_| n == 0) {
-            let color = COLORS[i % COLORS.len()];
-            let y = 20 + 22 * i as i32;
-            legend
-                .draw(&PathElement::new(
-                    vec![(8, y), (34, y)],
-                    color.stroke_width(3),
-                ))
-                .map_err(e)?;
-            legend
-                .draw(&Text::new(
-                    l.name.as_str(),
-                    (40, y - 7),
-                    ("sans-serif", 14).into_font(),
-                ))
-                .map_err(e)?;
+        if n == 0 {
+            draw_legend(&legend, &panel.lines)?;
         }
     }
     root.present()
         .map_err(|err| format!("writing {}: {err}", path.display()))
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// One panel's axes and lines: each line's defined points as strokes with dots, its missing
+/// points (where marked) as crosses at the top.
+fn draw_panel(plot: &Area, x_label: &str, panel: &LinePanel) -> Result<(), String> {
+    let (x0, x1, mut y0, mut y1) = bounds(panel);
+    if let Some((lo, hi)) = panel.y_range {
+        (y0, y1) = (lo, hi + 0.1 * (hi - lo));
+    }
+    let mut chart = ChartBuilder::on(plot)
+        .margin(8)
+        .x_label_area_size(38)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    let log = panel.log;
+    let yf = |v: &f64| {
+        if log { log_tick_label(*v) } else { short(*v) }
+    };
+    let mut mesh = chart.configure_mesh();
+    // Grid lines cost more PNG bytes than they help a reader here: ticks only.
+    mesh.disable_x_mesh();
+    if log {
+        // Many candidate ticks, labelled only where 10^v is 1, 2 or 5 × 10^k.
+        mesh.y_labels(60).disable_y_mesh();
+    }
+    mesh.x_desc(x_label)
+        .y_desc(panel.y_label.as_str())
+        .y_label_formatter(&yf)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)?;
+    let top_y = y1 - 0.04 * (y1 - y0);
+    for (i, l) in panel.lines.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        for s in strokes(&l.points, log).iter().filter(|s| !s.is_empty()) {
+            chart
+                .draw_series(LineSeries::new(s.iter().copied(), color.stroke_width(2)))
+                .map_err(e)?;
+            chart
+                .draw_series(s.iter().map(|&p| Circle::new(p, 2, color.filled())))
+                .map_err(e)?;
+        }
+        if l.mark_missing {
+            chart
+                .draw_series(
+                    l.points
+                        .iter()
+                        .filter(|p| p.1.is_none())
+                        .map(|&(x, _)| Cross::new((x, top_y), 5, color.stroke_width(2))),
+                )
+                .map_err(e)?;
+        }
+    }
+    Ok(())
+}
+
+/// Consecutive defined points form one stroke (y as drawn: log10 on a log axis); an undefined
+/// point, or one a log axis cannot show, ends it.
+fn strokes(points: &[(f64, Option<f64>)], log: bool) -> Vec<Vec<(f64, f64)>> {
+    let ty = |y: f64| if log { y.log10() } else { y };
+    let mut run: Vec<(f64, f64)> = Vec::new();
+    let mut strokes = Vec::new();
+    for &(x, y) in points {
+        match y.filter(|y| y.is_finite() && (!log || *y > 0.0)) {
+            Some(y) => run.push((x, ty(y))),
+            None => strokes.push(std::mem::take(&mut run)),
+        }
+    }
+    strokes.push(run);
+    strokes
+}
+
+fn draw_legend(legend: &Area, lines: &[Line]) -> Result<(), String> {
+    for (i, l) in lines.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let y = 20 + 22 * i as i32;
+        legend
+            .draw(&PathElement::new(
+                vec![(8, y), (34, y)],
+                color.stroke_width(3),
+            ))
+            .map_err(e)?;
+        legend
+            .draw(&Text::new(
+                l.name.as_str(),
+                (40, y - 7),
+                ("sans-serif", 14).into_font(),
+            ))
+            .map_err(e)?;
+    }
+    Ok(())
 }
