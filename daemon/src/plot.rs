@@ -11,7 +11,7 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::Path;
 
 /// One named series of (x, y) points.
@@ -220,14 +220,31 @@ fn draw_panels(
         .iter()
         .filter(|m| m.time_s >= x0 && m.time_s <= x1)
         .collect();
+    let mut event_rows = event_legend_rows(markers.is_some(), &shown);
+    let areas = root.split_evenly((panels.len(), 1));
+    for (index, (area, (y_label, series))) in areas.iter().zip(panels).enumerate() {
+        let (plot_area, legend_area) = area.split_horizontally(FIGURE_WIDTH_PX - LEGEND_WIDTH_PX);
+        let axes = (x_label, *y_label, x0, x1);
+        let mut rows = draw_panel(&plot_area, axes, series, &shown)?;
+        let last = index + 1 == panels.len();
+        fill_legend_column(&mut rows, &mut event_rows, last);
+        draw_legend(&legend_area, &rows)?;
+    }
+    root.present()
+        .map_err(|err| format!("writing {}: {err}", path.display()))
+}
+
+/// The events' legend rows: each kind shown (with how many, in its marker's colour) and the
+/// joints it concerns; "events: none" on a time plot without any; nothing on other plots.
+fn event_legend_rows(time_plot: bool, shown: &[&Marker]) -> VecDeque<(Key, String)> {
     let mut kinds: BTreeMap<&str, (usize, BTreeSet<&str>)> = BTreeMap::new();
-    for m in &shown {
+    for m in shown {
         let (n, joints) = kinds.entry(m.kind.as_str()).or_default();
         *n += 1;
         joints.extend(m.joint.as_deref());
     }
-    let mut event_rows = std::collections::VecDeque::new();
-    if markers.is_some() {
+    let mut event_rows = VecDeque::new();
+    if time_plot {
         if kinds.is_empty() {
             event_rows.push_back((Key::Text, "events: none".to_string()));
         }
@@ -240,70 +257,83 @@ fn draw_panels(
             );
         }
     }
-    let areas = root.split_evenly((panels.len(), 1));
-    for (index, (area, (y_label, series))) in areas.iter().zip(panels).enumerate() {
-        let (plot_area, legend_area) = area.split_horizontally(FIGURE_WIDTH_PX - LEGEND_WIDTH_PX);
-        let (mut y0, mut y1) =
-            bounds(series.iter().flat_map(|s| s.points)).map_or((0.0, 1.0), |(_, _, a, b)| (a, b));
-        if y1 - y0 < 1e-12 {
-            y0 -= 1.0;
-            y1 += 1.0;
-        }
-        let pad = 0.05 * (y1 - y0);
-        let (y0, y1) = (y0 - pad, y1 + pad);
-        let mut chart = ChartBuilder::on(&plot_area)
-            .margin(8)
-            .x_label_area_size(40)
-            .y_label_area_size(90)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(*y_label)
-            .label_style(("sans-serif", AXIS_FONT_PX))
-            .axis_desc_style(("sans-serif", AXIS_FONT_PX))
-            .draw()
-            .map_err(e)?;
-        for m in &shown {
-            let c = marker_color(&m.kind);
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(m.time_s, y0), (m.time_s, y1)],
-                    6,
-                    4,
-                    c.stroke_width(1),
-                ))
-                .map_err(e)?;
-        }
-        let mut rows = Vec::new();
-        for (i, s) in series.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().copied().filter(|p| p.1.is_finite()),
-                    color.stroke_width(1),
-                ))
-                .map_err(e)?;
-            rows.push((Key::Line(color), s.name.to_string()));
-        }
-        // The event kinds once: the lines are the same on every panel, so their legend starts
-        // beside the top one and flows on into the next panels' columns when it is long.
-        let room = (PANEL_HEIGHT_PX as usize - 20) / legend_row_px() as usize;
-        if index + 1 == panels.len() && event_rows.len() > room.saturating_sub(rows.len()) {
-            // The last column: cut, saying so, rather than draw past the figure's edge.
-            event_rows.truncate(room.saturating_sub(rows.len() + 1));
-            event_rows.push_back((Key::Text, "(more event kinds: inspect)".to_string()));
-        }
-        while rows.len() < room
-            && let Some(row) = event_rows.pop_front()
-        {
-            rows.push(row);
-        }
-        draw_legend(&legend_area, &rows)?;
+    event_rows
+}
+
+/// One panel: axes over `x0..x1` (`axes`: x label, y label, x0, x1) and the series' fitted y
+/// range, the shown markers as dashed lines, then the series; returns the series' legend rows.
+fn draw_panel(
+    plot_area: &DrawingArea<BitMapBackend, Shift>,
+    (x_label, y_label, x0, x1): (&str, &str, f64, f64),
+    series: &[Series<'_>],
+    shown: &[&Marker],
+) -> Result<Vec<(Key, String)>, String> {
+    let (mut y0, mut y1) =
+        bounds(series.iter().flat_map(|s| s.points)).map_or((0.0, 1.0), |(_, _, a, b)| (a, b));
+    if y1 - y0 < 1e-12 {
+        y0 -= 1.0;
+        y1 += 1.0;
     }
-    root.present()
-        .map_err(|err| format!("writing {}: {err}", path.display()))
+    let pad = 0.05 * (y1 - y0);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    let mut chart = ChartBuilder::on(plot_area)
+        .margin(8)
+        .x_label_area_size(40)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", AXIS_FONT_PX))
+        .axis_desc_style(("sans-serif", AXIS_FONT_PX))
+        .draw()
+        .map_err(e)?;
+    for m in shown {
+        let c = marker_color(&m.kind);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(m.time_s, y0), (m.time_s, y1)],
+                6,
+                4,
+                c.stroke_width(1),
+            ))
+            .map_err(e)?;
+    }
+    let mut rows = Vec::new();
+    for (i, s) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().copied().filter(|p| p.1.is_finite()),
+                color.stroke_width(1),
+            ))
+            .map_err(e)?;
+        rows.push((Key::Line(color), s.name.to_string()));
+    }
+    Ok(rows)
+}
+
+/// The event kinds once: the lines are the same on every panel, so their legend starts beside
+/// the top one and flows on into the next panels' columns when it is long. `rows` holds the
+/// panel's series; the events that fit are moved from `event_rows` below them.
+fn fill_legend_column(
+    rows: &mut Vec<(Key, String)>,
+    event_rows: &mut VecDeque<(Key, String)>,
+    last: bool,
+) {
+    let room = (PANEL_HEIGHT_PX as usize - 20) / legend_row_px() as usize;
+    if last && event_rows.len() > room.saturating_sub(rows.len()) {
+        // The last column: cut, saying so, rather than draw past the figure's edge.
+        event_rows.truncate(room.saturating_sub(rows.len() + 1));
+        event_rows.push_back((Key::Text, "(more event kinds: inspect)".to_string()));
+    }
+    while rows.len() < room
+        && let Some(row) = event_rows.pop_front()
+    {
+        rows.push(row);
+    }
 }
 
 /// A vertical line on a histogram: where, its legend text, its colour.
