@@ -185,6 +185,34 @@ pub fn joint_field(status: &str, joint: &str, key: &str) -> Option<String> {
         .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(String::from))
 }
 
+/// A joint's `cia` in `status --raw` when it is in operation enabled (`Cia402State`, code 4).
+pub const OPERATION_ENABLED: &str = "4";
+
+/// Every one of `joints` is in operation enabled in the `status --raw` text `status`.
+pub fn all_enabled(status: &str, joints: &[String]) -> bool {
+    joints
+        .iter()
+        .all(|j| joint_field(status, j, "cia").as_deref() == Some(OPERATION_ENABLED))
+}
+
+/// `status --raw` on `prefix` once every one of `joints` is in operation enabled, polled for up
+/// to 20 s; None if they do not all get there.
+pub fn poll_all_enabled(prefix: &str, joints: &[String]) -> Option<String> {
+    poll(Duration::from_secs(20), || {
+        status_raw(prefix).filter(|s| all_enabled(s, joints))
+    })
+}
+
+/// `poll_all_enabled`, panicking with the last status when the joints do not all get there.
+pub fn wait_all_enabled(prefix: &str, joints: &[String]) -> String {
+    poll_all_enabled(prefix, joints).unwrap_or_else(|| {
+        panic!(
+            "every joint reaches operation enabled: {:?}",
+            status_raw(prefix)
+        )
+    })
+}
+
 // ---------------------------------------------------------------------------------------------
 // Reliability helpers (issue 6): a passive bus monitor, live stderr, the status table, /proc.
 

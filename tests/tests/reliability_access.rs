@@ -19,14 +19,7 @@ fn start(prefix: &str) -> (Watched, Vec<Watched>) {
         .iter()
         .map(|j| spawn_emulator_watched(j, prefix, None))
         .collect();
-    poll(Duration::from_secs(20), || {
-        status_raw(prefix).filter(|s| {
-            joints
-                .iter()
-                .all(|j| joint_field(s, j, "cia").as_deref() == Some("4"))
-        })
-    })
-    .expect("enabled");
+    wait_all_enabled(prefix, &joints);
     (d, emus)
 }
 

@@ -6,8 +6,6 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-const OPERATION_ENABLED: &str = "4";
-
 fn daemon(prefix: &str, seconds: &str, log_dir: &Path) -> Watched {
     Watched::spawn(
         "rtmaster",
@@ -24,23 +22,6 @@ fn daemon(prefix: &str, seconds: &str, log_dir: &Path) -> Watched {
             .arg("--log-dir")
             .arg(log_dir),
     )
-}
-
-fn wait_all_enabled(prefix: &str) -> String {
-    let joints = joint_names();
-    poll(Duration::from_secs(20), || {
-        status_raw(prefix).filter(|s| {
-            joints
-                .iter()
-                .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
-        })
-    })
-    .unwrap_or_else(|| {
-        panic!(
-            "every joint reaches operation enabled: {:?}",
-            status_raw(prefix)
-        )
-    })
 }
 
 fn emulators(prefix: &str) -> Vec<Watched> {
@@ -61,7 +42,7 @@ fn killed_daemon_every_watchdog_turns_torque_off_and_the_next_start_runs() {
     let mon = BusMonitor::start(&prefix);
     let mut d = daemon(&prefix, "30", &logs);
     let mut emus = emulators(&prefix);
-    wait_all_enabled(&prefix);
+    wait_all_enabled(&prefix, &joint_names());
     d.signal(libc::SIGKILL);
     let _ = d.wait_timeout(Duration::from_secs(5));
     let tripped = poll(Duration::from_secs(5), || {
@@ -138,7 +119,7 @@ fn killed_daemon_log_is_recoverable() {
     let logs = temp_dir("rel_kill_log");
     let mut d = daemon(&prefix, "30", &logs);
     let _emus = emulators(&prefix);
-    wait_all_enabled(&prefix);
+    wait_all_enabled(&prefix, &joint_names());
     std::thread::sleep(Duration::from_millis(1500));
     d.signal(libc::SIGKILL);
     let _ = d.wait_timeout(Duration::from_secs(5));
@@ -233,7 +214,7 @@ fn sigterm_and_sigint_bring_joints_to_safe_op_and_exit_zero() {
         let mon = BusMonitor::start(&prefix);
         let mut d = daemon(&prefix, "30", &logs);
         let emus = emulators(&prefix);
-        wait_all_enabled(&prefix);
+        wait_all_enabled(&prefix, &joint_names());
         d.signal(sig);
         let (st, out) = d.wait_timeout(Duration::from_secs(10));
         let (last_requests, last_states) = mon.with(|log| {
@@ -296,7 +277,7 @@ fn sigterm_finishes_the_log() {
     let logs = temp_dir("rel_sigterm_log");
     let mut d = daemon(&prefix, "30", &logs);
     let _emus = emulators(&prefix);
-    wait_all_enabled(&prefix);
+    wait_all_enabled(&prefix, &joint_names());
     std::thread::sleep(Duration::from_millis(500));
     let cycle_at_signal: u64 = status_raw(&prefix)
         .and_then(|s| {
@@ -343,7 +324,7 @@ fn second_daemon_is_refused_and_the_first_is_undisturbed() {
     let mon = BusMonitor::start(&prefix);
     let mut d = daemon(&prefix, "3", &logs);
     let _emus = emulators(&prefix);
-    let before = wait_all_enabled(&prefix);
+    let before = wait_all_enabled(&prefix, &joint_names());
     let lost_before: Vec<String> = joint_names()
         .iter()
         .map(|j| joint_field(&before, j, "lost_events").unwrap())

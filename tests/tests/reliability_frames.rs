@@ -309,14 +309,7 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
         .iter()
         .map(|j| spawn_emulator_watched(j, &prefix, None))
         .collect();
-    let s = poll(Duration::from_secs(20), || {
-        status_raw(&prefix).filter(|s| {
-            joints
-                .iter()
-                .all(|j| joint_field(s, j, "cia").as_deref() == Some("4"))
-        })
-    })
-    .expect("enabled");
+    let s = wait_all_enabled(&prefix, &joints);
     let lost_before: u64 = joints
         .iter()
         .map(|j| {
@@ -397,12 +390,7 @@ fn foreign_publisher_on_a_running_bus_is_rejected_and_counted() {
         rejected[3..].iter().all(|&r| r == 0),
         "left leg untouched: {tab}"
     );
-    assert!(
-        joints
-            .iter()
-            .all(|j| joint_field(&s, j, "cia").as_deref() == Some("4")),
-        "still enabled: {s}"
-    );
+    assert!(all_enabled(&s, &joints), "still enabled: {s}");
     let _ = Command::new(rtmaster_bin())
         .args(["stop", "--prefix", &prefix])
         .output();

@@ -7,7 +7,6 @@ use rtmaster_system_tests::*;
 use std::process::Command;
 use std::time::Duration;
 
-const OPERATION_ENABLED: &str = "4";
 /// bus.lost_after_silence_ms (50) of the default configuration, in 1-ms periods.
 const LOST_AFTER: u64 = 50;
 
@@ -26,24 +25,6 @@ fn daemon(prefix: &str, seconds: &str, config: Option<&std::path::Path>) -> Watc
         cmd.arg("--config").arg(c);
     }
     Watched::spawn("rtmaster", &mut cmd)
-}
-
-fn all_enabled(s: &str, joints: &[String]) -> bool {
-    joints
-        .iter()
-        .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
-}
-
-fn wait_all_enabled(prefix: &str, joints: &[String]) -> String {
-    poll(Duration::from_secs(20), || {
-        status_raw(prefix).filter(|s| all_enabled(s, joints))
-    })
-    .unwrap_or_else(|| {
-        panic!(
-            "every joint reaches operation enabled: {:?}",
-            status_raw(prefix)
-        )
-    })
 }
 
 fn stop_daemon(prefix: &str, d: &mut Watched) -> String {

@@ -15,14 +15,6 @@ fn daemon(prefix: &str, seconds: &str, log_dir: &std::path::Path) -> Watched {
     Watched::spawn("rtmaster", &mut cmd)
 }
 
-fn all_enabled(prefix: &str, joints: &[String]) -> bool {
-    status_raw(prefix).is_some_and(|s| {
-        joints
-            .iter()
-            .all(|j| joint_field(&s, j, "cia").as_deref() == Some("4"))
-    })
-}
-
 /// The instance ids the bus carried in `joint`'s replies, in order of first appearance.
 fn instances(mon: &BusMonitor, joint: usize) -> Vec<u64> {
     mon.with(|log| {
@@ -49,13 +41,7 @@ fn second_emulator_for_a_served_slot_is_refused_and_a_dead_owners_slot_is_taken_
         .iter()
         .map(|j| spawn_emulator_watched(j, &prefix, None))
         .collect();
-    assert!(
-        poll(Duration::from_secs(20), || all_enabled(&prefix, &joints)
-            .then_some(()))
-        .is_some(),
-        "every joint enabled: {:?}",
-        status_raw(&prefix)
-    );
+    wait_all_enabled(&prefix, &joints);
     let owner = emus[knee].pid();
 
     // The seventh process, for a joint that is served: refused before it touches the bus.
@@ -70,7 +56,7 @@ fn second_emulator_for_a_served_slot_is_refused_and_a_dead_owners_slot_is_taken_
     assert!(!err.contains(": ready"), "it never joined: {err}");
     std::thread::sleep(Duration::from_millis(300));
     let s = status_raw(&prefix).expect("daemon still answers");
-    assert!(all_enabled(&prefix, &joints), "nobody disturbed: {s}");
+    assert!(all_enabled(&s, &joints), "nobody disturbed: {s}");
     let before = instances(&mon, knee);
     assert_eq!(
         before.len(),
@@ -89,9 +75,7 @@ fn second_emulator_for_a_served_slot_is_refused_and_a_dead_owners_slot_is_taken_
         emus[knee].stderr_text()
     );
     assert!(
-        poll(Duration::from_secs(20), || all_enabled(&prefix, &joints)
-            .then_some(()))
-        .is_some(),
+        poll_all_enabled(&prefix, &joints).is_some(),
         "the new owner is walked to operation enabled: {:?}",
         status_raw(&prefix)
     );

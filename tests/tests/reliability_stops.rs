@@ -10,14 +10,6 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-fn all_enabled(prefix: &str) -> bool {
-    status_raw(prefix).is_some_and(|s| {
-        joint_names()
-            .iter()
-            .all(|j| joint_field(&s, j, "cia").as_deref() == Some("4"))
-    })
-}
-
 /// SIGHUP (terminal gone) and SIGQUIT stop the daemon as SIGTERM does: the last frames request
 /// SAFE-OP, the log is finished, exit 3 (stopped on request). Both killed it on the spot before.
 #[test]
@@ -44,13 +36,7 @@ fn sighup_and_sigquit_stop_the_daemon_in_order() {
             .iter()
             .map(|j| spawn_emulator_watched(j, &prefix, None))
             .collect();
-        assert!(
-            poll(Duration::from_secs(20), || all_enabled(&prefix)
-                .then_some(()))
-            .is_some(),
-            "enabled: {:?}",
-            status_raw(&prefix)
-        );
+        wait_all_enabled(&prefix, &joint_names());
         d.signal(sig);
         let (st, out) = d.wait_timeout(Duration::from_secs(10));
         let last_requests = mon.with(|log| {
@@ -367,9 +353,7 @@ fn a_killed_launch_leaves_no_emulator_running() {
     })
     .unwrap_or_else(|| panic!("6 emulators started: {}", launch.stderr_text()));
     assert!(
-        poll(Duration::from_secs(20), || all_enabled(&prefix)
-            .then_some(()))
-        .is_some(),
+        poll_all_enabled(&prefix, &joint_names()).is_some(),
         "running: {}",
         launch.stderr_text()
     );

@@ -5,7 +5,6 @@ use rtmaster_system_tests::*;
 use std::process::Command;
 use std::time::Duration;
 
-const OPERATION_ENABLED: &str = "4";
 const QUICK_STOP_ACTIVE: &str = "5";
 
 fn launch_lockstep(prefix: &str, csv: &std::path::Path) -> String {
@@ -157,15 +156,7 @@ fn killed_joint_is_lost_others_quick_stop_and_restart_recovers() {
     let joints = joint_names();
     let mut emus: Vec<Proc> = joints.iter().map(|j| spawn_emulator(j, &prefix)).collect();
     let victim = 1; // r_knee_pitch
-    let all_enabled = |s: &str| {
-        joints
-            .iter()
-            .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
-    };
-    poll(Duration::from_secs(15), || {
-        status_raw(&prefix).filter(|s| all_enabled(s))
-    })
-    .expect("every joint reaches operation enabled");
+    wait_all_enabled(&prefix, &joints);
 
     emus[victim].kill();
     let s = poll(Duration::from_secs(5), || {
@@ -192,7 +183,8 @@ fn killed_joint_is_lost_others_quick_stop_and_restart_recovers() {
     emus[victim] = spawn_emulator(&joints[victim], &prefix);
     let s = poll(Duration::from_secs(10), || {
         status_raw(&prefix).filter(|s| {
-            all_enabled(s) && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
+            all_enabled(s, &joints)
+                && joint_field(s, &joints[victim], "lost").as_deref() == Some("0")
         })
     })
     .expect("the restarted joint and the others return to operation enabled");
@@ -235,14 +227,7 @@ fn killed_daemon_trips_every_watchdog_and_a_new_daemon_takes_over() {
     );
     let joints = joint_names();
     let mut emus: Vec<Proc> = joints.iter().map(|j| spawn_emulator(j, &prefix)).collect();
-    poll(Duration::from_secs(15), || {
-        status_raw(&prefix).filter(|s| {
-            joints
-                .iter()
-                .all(|j| joint_field(s, j, "cia").as_deref() == Some(OPERATION_ENABLED))
-        })
-    })
-    .expect("every joint reaches operation enabled");
+    wait_all_enabled(&prefix, &joints);
 
     let second = rtmaster()
         .args(["run", "--duration", "1", "--prefix", &prefix])
