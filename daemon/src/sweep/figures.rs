@@ -73,76 +73,30 @@ fn line_plots(
     family: Option<usize>,
 ) -> Result<Vec<PathBuf>, String> {
     let axis = &s.axes[along];
-    let groups: Vec<(String, Vec<usize>)> = {
-        let fam_values = family.map_or(1, |f| s.axes[f].values.len());
-        (0..fam_values)
-            .map(|fv| {
-                let label = family.map_or(String::new(), |f| {
-                    format!(", {} = {}", s.axes[f].key.name, s.axes[f].values[fv])
-                });
-                let cells = s
-                    .cells
-                    .iter()
-                    .filter(|c| family.is_none_or(|f| c.coords[f] == fv))
-                    .map(|c| c.index)
-                    .collect();
-                (label, cells)
-            })
-            .collect()
-    };
-    let mut panels = Vec::new();
-    let mut all = Vec::new();
-    for (j, name) in joints.iter().enumerate() {
-        let mut lines = Vec::new();
-        for &k in &s.kinds {
-            for (label, cells) in &groups {
-                let points: Vec<(f64, Option<f64>)> = cells
-                    .iter()
-                    .map(|&c| (x_of(axis, s.cells[c].coords[along]), rms(s, c, k, j)))
-                    .collect();
-                all.extend(points.iter().filter_map(|p| p.1));
-                lines.push(Line {
-                    name: format!("{}{label}", title(k)),
-                    points,
-                    mark_missing: true,
-                });
-            }
-        }
-        panels.push(LinePanel {
+    let groups = family_groups(s, family);
+    let mut panels: Vec<LinePanel> = joints
+        .iter()
+        .enumerate()
+        .map(|(j, name)| LinePanel {
             y_label: format!("{name} RMS e [10⁻³ deg]"),
-            lines,
+            lines: controller_lines(s, &groups, along, true, |c, k| rms(s, c, k, j)),
             log: false,
             y_range: None,
-        });
-    }
-    let (lo, hi) = all
+        })
+        .collect();
+    let (lo, hi) = panels
         .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        .flat_map(|p| &p.lines)
+        .flat_map(|l| &l.points)
+        .filter_map(|p| p.1)
+        .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
     let log = lo > 0.0 && hi / lo > 10.0;
     for p in &mut panels {
         p.log = log;
     }
-    let mut div_lines = Vec::new();
-    for &k in &s.kinds {
-        for (label, cells) in &groups {
-            div_lines.push(Line {
-                name: format!("{}{label}", title(k)),
-                points: cells
-                    .iter()
-                    .map(|&c| {
-                        (
-                            x_of(axis, s.cells[c].coords[along]),
-                            divergence_time(s, c, k),
-                        )
-                    })
-                    .collect(),
-                mark_missing: false,
-            });
-        }
-    }
     panels.push(LinePanel {
         y_label: "diverged at t [s]".into(),
-        lines: div_lines,
+        lines: controller_lines(s, &groups, along, false, |c, k| divergence_time(s, c, k)),
         log: false,
         y_range: Some((
             0.0,
@@ -166,6 +120,51 @@ fn line_plots(
         "× at the top of a panel: that run diverged (no RMS); bottom panel: when it diverged (absent = ran to the end)",
     )?;
     Ok(vec![path])
+}
+
+/// The cells of each family of lines, with the family's label: all cells unlabelled without
+/// `family`, else one group per value of axis `family` (", KEY = VALUE").
+fn family_groups(s: &Sweep, family: Option<usize>) -> Vec<(String, Vec<usize>)> {
+    let fam_values = family.map_or(1, |f| s.axes[f].values.len());
+    (0..fam_values)
+        .map(|fv| {
+            let label = family.map_or(String::new(), |f| {
+                format!(", {} = {}", s.axes[f].key.name, s.axes[f].values[fv])
+            });
+            let cells = s
+                .cells
+                .iter()
+                .filter(|c| family.is_none_or(|f| c.coords[f] == fv))
+                .map(|c| c.index)
+                .collect();
+            (label, cells)
+        })
+        .collect()
+}
+
+/// One line per controller and group: `y(cell, controller)` against axis `along`.
+fn controller_lines(
+    s: &Sweep,
+    groups: &[(String, Vec<usize>)],
+    along: usize,
+    mark_missing: bool,
+    y: impl Fn(usize, ControllerKind) -> Option<f64>,
+) -> Vec<Line> {
+    let axis = &s.axes[along];
+    let mut lines = Vec::new();
+    for &k in &s.kinds {
+        for (label, cells) in groups {
+            lines.push(Line {
+                name: format!("{}{label}", title(k)),
+                points: cells
+                    .iter()
+                    .map(|&c| (x_of(axis, s.cells[c].coords[along]), y(c, k)))
+                    .collect(),
+                mark_missing,
+            });
+        }
+    }
+    lines
 }
 
 /// `values[iy][ix]` over axis 0 (x) and axis 1 (y).
