@@ -33,12 +33,11 @@ impl CdrWriter {
         self.buf.capacity()
     }
 
+    /// Pads with zeros to a multiple of `alignment` (a power of two) from the body's start.
     fn align(&mut self, alignment: usize) {
         let offset = self.buf.len() - ENCAPSULATION_LE.len();
-        let pad = (alignment - offset % alignment) % alignment;
-        for _ in 0..pad {
-            self.buf.push(0);
-        }
+        let pad = offset.wrapping_neg() & (alignment - 1);
+        self.buf.resize(self.buf.len() + pad, 0);
     }
 
     pub fn u8(&mut self, v: u8) {
@@ -82,18 +81,25 @@ impl CdrWriter {
     }
 
     /// A `float64[]` of `len` values produced by `value(i)`, without building a temporary array.
+    /// One alignment for the whole array (its elements follow each other aligned), one reserve.
     pub fn seq_f64(&mut self, len: usize, mut value: impl FnMut(usize) -> f64) {
         self.seq_len(len);
+        if len > 0 {
+            self.align(8);
+        }
+        self.buf.reserve(8 * len);
         for i in 0..len {
-            self.f64(value(i));
+            self.buf.extend_from_slice(&value(i).to_le_bytes());
         }
     }
 
     /// A `float32[]` of `len` values produced by `value(i)`, each rounded to the nearest f32.
+    /// The length prefix leaves the elements 4-aligned already.
     pub fn seq_f32(&mut self, len: usize, mut value: impl FnMut(usize) -> f64) {
         self.seq_len(len);
+        self.buf.reserve(4 * len);
         for i in 0..len {
-            self.f32(value(i) as f32);
+            self.buf.extend_from_slice(&(value(i) as f32).to_le_bytes());
         }
     }
     /// `builtin_interfaces/Time` from nanoseconds since the Unix epoch.
