@@ -31,6 +31,7 @@ pub mod bag;
 mod events;
 pub mod files;
 mod joints;
+pub mod mcap_writer;
 mod producer;
 pub mod selftest;
 mod sink;
@@ -255,14 +256,15 @@ pub fn start_with(
             for w in rtmaster_shared::rt::apply(&request).warnings {
                 eprintln!("rtmaster: warning: logger thread setting refused: {w}");
             }
-            let first = McapFile::create(
-                sink::file_path(&session_dir, &info.session, 0),
-                Vec::with_capacity(sink::WRITE_BUFFER_BYTES),
-                settings.zstd_level,
-                &info,
-                &config_toml,
-                0,
-            );
+            let first = sink::FileBuffers::new(settings.zstd_level).and_then(|buffers| {
+                McapFile::create(
+                    sink::file_path(&session_dir, &info.session, 0),
+                    buffers,
+                    &info,
+                    &config_toml,
+                    0,
+                )
+            });
             let first = match first {
                 Ok(f) => {
                     let _ = created_tx.send(Ok(()));

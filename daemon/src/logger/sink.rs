@@ -1,15 +1,17 @@
 //! One MCAP file of a session: created self-contained (schemas, channels, metadata, attachment)
-//! and finished with its result checked.
+//! and finished with its result checked. The records are written by the logger's own
+//! [`McapWriter`] (why: `mcap_writer.rs`); `write_options` is the `mcap::Writer` set-up that
+//! `recover` writes its copies with.
 
 use super::RunInfo;
 use super::bag::FileCounts;
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions, Writer};
+use super::mcap_writer::{self, McapWriter};
+use mcap::records::Metadata;
+use mcap::{Compression, WriteOptions};
 use rtmaster_shared::topics::{self, TOPICS, Topic};
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, Seek, SeekFrom, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -17,10 +19,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// Bytes buffered per file before a `write` syscall.
 pub const WRITE_BUFFER_BYTES: usize = 256 << 10;
 
-/// A buffered file that counts its size as the writer produces it (`mcap::Writer` has no
-/// `get_ref()`, and rotation by size needs the number) and hands its buffer back at the end, so
-/// the next file reuses it: freeing and reallocating 256 KiB at every rotation fragmented the
-/// logger's malloc arena and RSS stepped up by ~1.2 MB at the second rotation.
+/// A buffered file that counts its size as the writer produces it (rotation by size needs the
+/// number, and the diagnostics report it) and hands its buffer back at the end, so the next
+/// file reuses it: freeing and reallocating 256 KiB at every rotation fragmented the logger's
+/// malloc arena and RSS stepped up by ~1.2 MB at the second rotation.
 struct CountingFile {
     file: File,
     buf: Vec<u8>,
@@ -69,16 +71,8 @@ impl Write for CountingFile {
     }
 }
 
-impl Seek for CountingFile {
-    fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
-        self.flush_buf()?;
-        self.pos = self.file.seek(to)?;
-        Ok(self.pos)
-    }
-}
-
 pub struct McapFile {
-    writer: Writer<CountingFile>,
+    writer: McapWriter<CountingFile>,
     pub path: PathBuf,
     size: Arc<AtomicU64>,
     /// Channel id of each topic of [`TOPICS`], by its [`topics::index`].
@@ -109,15 +103,21 @@ pub fn file_path(session_dir: &Path, session: &str, index: usize) -> PathBuf {
 
 /// The level as the mcap crate's `u32`: it casts it back to `i32` for zstd (`as`, a bit-for-bit
 /// reinterpretation), so a negative level (zstd's fast levels) passes through unchanged. The
-/// test `a_negative_zstd_level_reaches_zstd` fails if a future mcap clamps it instead.
+/// test `a_negative_zstd_level_reaches_zstd_through_mcap` fails if a future mcap clamps it.
 pub fn mcap_compression_level(zstd_level: i32) -> u32 {
     zstd_level as u32
 }
 
+/// The header's profile: rosbag2's MCAP conventions (ros2msg schemas, CDR messages).
+pub const PROFILE: &str = "ros2";
+/// The header's library: `salvage` finishes only files whose header names it.
+pub const LIBRARY: &str = concat!("rtmaster ", env!("CARGO_PKG_VERSION"));
+
+/// The `mcap::Writer` options of `recover`'s copies (the logger writes with [`McapWriter`]).
 pub fn write_options(zstd_level: i32) -> WriteOptions {
     WriteOptions::new()
-        .profile("ros2")
-        .library(concat!("rtmaster ", env!("CARGO_PKG_VERSION")))
+        .profile(PROFILE)
+        .library(LIBRARY)
         .compression(Some(Compression::Zstd))
         .compression_level(mcap_compression_level(zstd_level))
         // The default is one zstd worker per core; those threads would float onto the RT core.
@@ -126,15 +126,30 @@ pub fn write_options(zstd_level: i32) -> WriteOptions {
         .emit_message_indexes(true)
 }
 
+/// What a file's writer reuses from the previous file: the write buffer and the writer's
+/// chunk buffers and zstd context (`mcap_writer::Buffers`).
+pub struct FileBuffers {
+    write: Vec<u8>,
+    writer: mcap_writer::Buffers,
+}
+
+impl FileBuffers {
+    pub fn new(zstd_level: i32) -> Result<FileBuffers, String> {
+        Ok(FileBuffers {
+            write: Vec::with_capacity(WRITE_BUFFER_BYTES),
+            writer: mcap_writer::Buffers::new(zstd_level)
+                .map_err(|e| format!("zstd level {zstd_level}: {e}"))?,
+        })
+    }
+}
+
 impl McapFile {
     /// Creates the file and writes everything a reader needs before the first message, then
-    /// flushes so it is on disk even if the process dies at once.
-    /// `buffer` is the write buffer, reused from the previous file (capacity kept, contents
-    /// cleared).
+    /// flushes so it is on disk even if the process dies at once. `buffers` come from the
+    /// previous file (or [`FileBuffers::new`]).
     pub fn create(
         path: PathBuf,
-        buffer: Vec<u8>,
-        zstd_level: i32,
+        buffers: FileBuffers,
         info: &RunInfo,
         config_toml: &str,
         file_index: usize,
@@ -152,16 +167,7 @@ impl McapFile {
         })?;
         // A file that could not be set up (a full disk) is removed: a refused start leaves no
         // 0-byte log behind.
-        Self::set_up(
-            file,
-            &path,
-            buffer,
-            zstd_level,
-            info,
-            config_toml,
-            file_index,
-        )
-        .inspect_err(|_| {
+        Self::set_up(file, &path, buffers, info, config_toml, file_index).inspect_err(|_| {
             let _ = std::fs::remove_file(&path);
         })
     }
@@ -169,8 +175,7 @@ impl McapFile {
     fn set_up(
         file: File,
         path: &Path,
-        mut buffer: Vec<u8>,
-        zstd_level: i32,
+        buffers: FileBuffers,
         info: &RunInfo,
         config_toml: &str,
         file_index: usize,
@@ -186,6 +191,10 @@ impl McapFile {
             );
         }
         let size = Arc::new(AtomicU64::new(0));
+        let FileBuffers {
+            write: mut buffer,
+            writer: writer_buffers,
+        } = buffers;
         buffer.clear();
         buffer.reserve(WRITE_BUFFER_BYTES);
         let counting = CountingFile {
@@ -194,8 +203,7 @@ impl McapFile {
             pos: 0,
             size: size.clone(),
         };
-        let mut writer = write_options(zstd_level)
-            .create(counting)
+        let mut writer = McapWriter::new(counting, PROFILE, LIBRARY, writer_buffers)
             .map_err(|e| err(&path, "start MCAP", e))?;
         let mut channel = |t: &Topic| -> Result<u16, String> {
             let sid = writer
@@ -217,19 +225,16 @@ impl McapFile {
         let mut metadata = info.metadata();
         metadata.insert("file_index".into(), file_index.to_string());
         writer
-            .write_metadata(&Metadata {
-                name: "rtmaster".into(),
-                metadata,
-            })
+            .write_metadata("rtmaster", &metadata)
             .map_err(|e| err(&path, "write metadata", e))?;
         writer
-            .attach(&Attachment {
-                log_time: info.start_wall_ns,
-                create_time: info.start_wall_ns,
-                name: "config.toml".into(),
-                media_type: "application/toml".into(),
-                data: Cow::Borrowed(config_toml.as_bytes()),
-            })
+            .attach(
+                info.start_wall_ns,
+                info.start_wall_ns,
+                "config.toml",
+                "application/toml",
+                config_toml.as_bytes(),
+            )
             .map_err(|e| err(&path, "attach config", e))?;
         writer.flush().map_err(|e| err(&path, "flush", e))?;
         Ok(McapFile {
@@ -254,22 +259,14 @@ impl McapFile {
         self.messages += 1;
         self.counts.count(topic, stamp_ns);
         self.writer
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id: self.channel_ids[topic],
-                    sequence,
-                    log_time: stamp_ns,
-                    publish_time: stamp_ns,
-                },
-                data,
-            )
+            .write_message(self.channel_ids[topic], sequence, stamp_ns, stamp_ns, data)
             .map_err(|e| err(&self.path, "write", e))
     }
 
     /// A metadata record (closes the open chunk, like a flush).
     pub fn write_metadata(&mut self, m: &Metadata) -> Result<(), String> {
         self.writer
-            .write_metadata(m)
+            .write_metadata(&m.name, &m.metadata)
             .map_err(|e| err(&self.path, "write metadata", e))
     }
 
@@ -284,30 +281,34 @@ impl McapFile {
     }
 
     /// Writes the closing metadata, the summary and footer, then fsyncs. Returns the file's
-    /// size and the write buffer for the next file.
-    pub fn finish(mut self, end: BTreeMap<String, String>) -> Result<(u64, Vec<u8>), String> {
+    /// size and the buffers for the next file.
+    pub fn finish(mut self, end: BTreeMap<String, String>) -> Result<(u64, FileBuffers), String> {
         self.writer
-            .write_metadata(&Metadata {
-                name: "rtmaster_end".into(),
-                metadata: end,
-            })
+            .write_metadata("rtmaster_end", &end)
             .map_err(|e| err(&self.path, "write end metadata", e))?;
         self.writer
             .finish()
             .map_err(|e| err(&self.path, "finish", e))?;
-        let mut counting = self.writer.into_inner();
+        let (mut counting, writer) = self.writer.into_parts();
         counting.flush().map_err(|e| err(&self.path, "flush", e))?;
         counting
             .file
             .sync_all()
             .map_err(|e| err(&self.path, "fsync", e))?;
-        Ok((self.size.load(Ordering::Relaxed), counting.buf))
+        Ok((
+            self.size.load(Ordering::Relaxed),
+            FileBuffers {
+                write: counting.buf,
+                writer,
+            },
+        ))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mcap::records::MessageHeader;
     use std::io::Cursor;
 
     /// Writes 3000 messages of names and slowly varying numbers (like a control log) at `level`; returns
@@ -342,8 +343,9 @@ mod tests {
         (bytes, compressed)
     }
 
+    /// `recover`'s copies (`write_options`); the logger's own writer has the same test.
     #[test]
-    fn a_negative_zstd_level_reaches_zstd() {
+    fn a_negative_zstd_level_reaches_zstd_through_mcap() {
         let (file_1, size_1) = write_at(1);
         let (file_fast, size_fast) = write_at(-20);
         // zstd's fast levels trade ratio for speed: if the level were clamped to 0 or 1 the

@@ -123,8 +123,8 @@ pub(crate) struct Logger {
     health: JointsHealth,
     joint_values: Vec<Vec<(String, String)>>,
     late_metadata: Vec<Metadata>,
-    /// The finished file's write buffer, for the next one.
-    spare_buffer: Vec<u8>,
+    /// The finished file's buffers and zstd context, for the next one.
+    spare_buffers: Option<sink::FileBuffers>,
     /// What each finished file holds, for `metadata.yaml` (reserved at the start: a push at
     /// rotation allocates nothing for the first [`FILE_COUNTS_RESERVED`] files).
     file_counts: Vec<FileCounts>,
@@ -188,7 +188,7 @@ impl Logger {
             health: JointsHealth::default(),
             joint_values: Vec::new(),
             late_metadata: Vec::new(),
-            spare_buffer: Vec::new(),
+            spare_buffers: None,
             file_counts: Vec::with_capacity(FILE_COUNTS_RESERVED),
             live: live.map(|(server, feed)| LiveLink {
                 server,
@@ -402,10 +402,13 @@ impl Logger {
             &self.info.session,
             self.file_index,
         );
+        let buffers = match self.spare_buffers.take() {
+            Some(b) => b,
+            None => sink::FileBuffers::new(self.settings.zstd_level)?,
+        };
         let mut file = McapFile::create(
             path,
-            std::mem::take(&mut self.spare_buffer),
-            self.settings.zstd_level,
+            buffers,
             &self.info,
             &self.config_toml,
             self.file_index,
@@ -444,7 +447,7 @@ impl Logger {
         let (bytes, buffer) = file.finish(end)?;
         self.file_counts.push(counts);
         self.bytes_in_finished_files += bytes;
-        self.spare_buffer = buffer;
+        self.spare_buffers = Some(buffer);
         Ok(())
     }
 
