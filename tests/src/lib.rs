@@ -321,6 +321,18 @@ impl BusMonitor {
     pub fn is_ready(&self) -> bool {
         self.ready.load(Ordering::Relaxed)
     }
+    /// Wait up to `timeout` until every service is open: on a loaded machine opening eight
+    /// services may take longer than the joints need to reach operation enabled.
+    pub fn wait_ready(&self, timeout: Duration) -> bool {
+        let until = std::time::Instant::now() + timeout;
+        while !self.is_ready() {
+            if std::time::Instant::now() >= until {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        true
+    }
     /// Look at what was seen so far.
     pub fn with<T>(&self, f: impl FnOnce(&BusLog) -> T) -> T {
         f(&self.log.lock().unwrap())

@@ -50,7 +50,10 @@ fn sigkilled_joint_is_lost_within_the_limit_others_quick_stop_and_it_rejoins() {
         .map(|j| spawn_emulator_watched(j, &prefix, None))
         .collect();
     wait_all_enabled(&prefix, &joints);
-    assert!(mon.is_ready());
+    assert!(
+        mon.wait_ready(Duration::from_secs(10)),
+        "the bus monitor opened every service"
+    );
     let victim = 1usize; // r_knee_pitch: leg 0, slot 1
     let missed_before = wkc_counts(&status_table(&prefix).unwrap()).unwrap()[3];
     emus[victim].signal(libc::SIGKILL);
