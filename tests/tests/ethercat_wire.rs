@@ -330,11 +330,18 @@ fn pulling_the_cable_for_2_s_is_a_loss_the_drives_fault_and_all_are_walked_back(
         event_count(&r.stdout, "recovered") >= joint_names().len() as u64,
         "every joint came back: {all}"
     );
+    // Each drive's watchdog fault carries its AL status code 0x001B (SM watchdog, `value`), its
+    // CiA 402 error code 0x8130 (`value2`), or both: whatever the master had read at the fault.
     for j in 0..joint_names().len() {
+        let watchdog = r
+            .stdout
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("event: "))
+            .filter(|l| l.contains(&format!("kind=DriveFault joint={j} ")))
+            .any(|l| l.contains(" value=27 ") || l.ends_with(" value2=33072"));
         assert!(
-            r.stdout
-                .contains(&format!("kind=DriveFault joint={j} value=0 value2=33072")),
-            "joint {j}'s drive reported its watchdog (error code 0x8130): {all}"
+            watchdog,
+            "joint {j}'s drive reported its watchdog (AL code 0x001B or error code 0x8130): {all}"
         );
     }
 }
