@@ -17,6 +17,7 @@ pub mod hold;
 mod joint;
 mod replica;
 mod wake;
+pub use wake::LEG_CPUS_ENV;
 
 use rtmaster_shared::config::{Config, JOINTS_PER_LEG};
 use std::path::PathBuf;

@@ -38,6 +38,8 @@ pub struct EmulatorProgram {
 pub struct Children {
     procs: Vec<(String, Child)>,
     board: Arc<Board>,
+    /// Environment given to every emulator started (e.g. `RTMASTER_JOINT_LEG_CPUS`).
+    env: Vec<(String, String)>,
 }
 
 impl Children {
@@ -45,7 +47,13 @@ impl Children {
         Children {
             procs: Vec::new(),
             board,
+            env: Vec::new(),
         }
+    }
+
+    /// Every emulator started from now on gets `key=value` in its environment.
+    pub fn set_env(&mut self, key: &str, value: &str) {
+        self.env.push((key.to_string(), value.to_string()));
     }
 
     /// Start the emulator for `joint` (bus index `index`) with `extra` arguments.
@@ -72,7 +80,8 @@ impl Children {
         cmd.args(extra)
             .stderr(Stdio::piped())
             .process_group(0)
-            .env(LAUNCH_PID_ENV, std::process::id().to_string());
+            .env(LAUNCH_PID_ENV, std::process::id().to_string())
+            .envs(self.env.iter().map(|(k, v)| (k, v)));
         let mut child = cmd
             .spawn()
             .map_err(|e| format!("cannot start {} for {joint}: {e}", exe.display()))?;

@@ -502,6 +502,23 @@ impl EthercatWire {
         }
         let early_board = Arc::new(Board::default());
         let mut joints = Children::new(early_board.clone());
+        // The segment runs on the master's CPU (below); the joints must not share it with both:
+        // with `realtime.emulator_cpu` = `master_cpu` (the iceoryx2 bus's default) six FIFO
+        // joints spinning for their frames beside the segment and the master made lockstep runs
+        // fail now and then (a 24-s lockstep run: 2 of 3 ended in the drives' watchdogs) and
+        // realtime runs miss 52–140 deadlines per 24 s (2026-12-16 22:18–22:27 UTC). Over the
+        // wire they go to another CPU, as before that default.
+        if cfg.realtime.emulator_cpu == cfg.realtime.master_cpu {
+            let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+            if let Some(other) = (0..cpus).find(|&c| c != cfg.realtime.master_cpu) {
+                joints.set_env(joint_emulator::LEG_CPUS_ENV, &other.to_string());
+                eprintln!(
+                    "rtmaster: EtherCAT segment on CPU {m} beside the master, joints on CPU {other} \
+                     (realtime.emulator_cpu = {m} is the master's)",
+                    m = cfg.realtime.master_cpu
+                );
+            }
+        }
         let names_j: Vec<String> = cfg.joint_names().map(String::from).collect();
         for (index, j) in names_j.iter().enumerate() {
             let extra = extras.get(j).cloned().unwrap_or_default();
