@@ -641,8 +641,20 @@ pub fn scan_file(
         // A damaged start (a torn page, a flipped bit) still holds a log if the Header record or
         // a chunk further on proves itself; anything else without the magic is another kind of
         // file.
-        match r.resync(0).map_err(read_err)? {
-            Some(found) if matches!(found.1, Held::Chunk | Held::Record(OP_HEADER)) => {
+        // The reading resumes at the first chunk or Header record that reads: records before it
+        // that survived the damage (the logger's own writer puts the last channel, metadata and
+        // attachment records on the first page, outside any chunk, where their schemas may be
+        // gone) are skipped with it, and the definitions come from the summary as for a page
+        // that held them.
+        let mut proof = r.resync(0).map_err(read_err)?;
+        while let Some((_, held, next)) = proof {
+            if matches!(held, Held::Chunk | Held::Record(OP_HEADER)) {
+                break;
+            }
+            proof = r.resync(next).map_err(read_err)?;
+        }
+        match proof {
+            Some(found) => {
                 p.lose(
                     (0, found.0),
                     "no MCAP magic (the start of the file is damaged)".into(),
