@@ -205,8 +205,14 @@ fn a_lockstep_stall_over_ethercat_equals_the_sim_gap() {
 }
 
 /// A realtime run over the wire as `launch --transport ethercat` runs it (segment on the fly),
-/// with a fault: `seg_args` injects it in the segment, `during` runs beside the master.
-fn realtime_fault_run(name: &str, duration: &str, seg_args: &str, during: &str) -> WireRun {
+/// with a fault: `seg_args` injects it in the segment, `during` runs beside the master (None:
+/// no network namespace here, the test is skipped).
+fn realtime_fault_run(name: &str, duration: &str, seg_args: &str, during: &str) -> Option<WireRun> {
+    if !netns_available() {
+        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+        return None;
+    }
+    let _serial = serial();
     let dir = temp_dir(name);
     let r = wire_run(
         &dir,
@@ -216,7 +222,7 @@ fn realtime_fault_run(name: &str, duration: &str, seg_args: &str, during: &str) 
         ["true", during, "true"],
     );
     let _ = std::fs::remove_dir_all(&dir);
-    r
+    Some(r)
 }
 
 /// The count of `kind` in the summary's `events:` line (`3 joint lost, 2 recovered, …`).
@@ -238,12 +244,10 @@ fn event_count(stdout: &str, kind: &str) -> u64 {
 /// interrupted), as for a silent joint on the iceoryx2 bus.
 #[test]
 fn an_esc_that_stops_answering_is_lost_the_others_quick_stop_and_it_recovers() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+    let Some(r) = realtime_fault_run("ecat_silent", "5", "--inject-silent 2:2500:100", "true")
+    else {
         return;
-    }
-    let _serial = serial();
-    let r = realtime_fault_run("ecat_silent", "5", "--inject-silent 2:2500:100", "true");
+    };
     let all = format!("{}\n{}", r.stdout, r.stderr);
     assert_eq!(r.code, Some(5), "{all}");
     assert!(event_count(&r.stdout, "joint lost") >= 1, "{all}");
@@ -260,12 +264,9 @@ fn an_esc_that_stops_answering_is_lost_the_others_quick_stop_and_it_recovers() {
 /// cycle's replies and rides through; no joint is lost and the run exits 0.
 #[test]
 fn a_frame_corrupted_in_flight_is_ridden_through() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
+    let Some(r) = realtime_fault_run("ecat_corrupt", "3", "--inject-corrupt 1500", "true") else {
         return;
-    }
-    let _serial = serial();
-    let r = realtime_fault_run("ecat_corrupt", "3", "--inject-corrupt 1500", "true");
+    };
     let all = format!("{}\n{}", r.stdout, r.stderr);
     assert_eq!(event_count(&r.stdout, "joint lost"), 0, "{all}");
     assert_eq!(event_count(&r.stdout, "quick stops"), 0, "{all}");
@@ -278,17 +279,14 @@ fn a_frame_corrupted_in_flight_is_ridden_through() {
 /// stall of the iceoryx2 bus. Never a joint left lost, a drive fault or a failed run.
 #[test]
 fn pulling_the_cable_for_50_ms_is_a_bus_stall_ridden_through_or_recovered() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
-        return;
-    }
-    let _serial = serial();
-    let r = realtime_fault_run(
+    let Some(r) = realtime_fault_run(
         "ecat_cable",
         "5",
         "",
         "sleep 2.5; ip link set s0 down; sleep 0.05; ip link set s0 up",
-    );
+    ) else {
+        return;
+    };
     let all = format!("{}\n{}", r.stdout, r.stderr);
     assert!(matches!(r.code, Some(0) | Some(5)), "{all}");
     assert!(
@@ -312,17 +310,14 @@ fn pulling_the_cable_for_50_ms_is_a_bus_stall_ridden_through_or_recovered() {
 /// Exit 5: the trajectory completed, control interrupted.
 #[test]
 fn pulling_the_cable_for_2_s_is_a_loss_the_drives_fault_and_all_are_walked_back() {
-    if !netns_available() {
-        eprintln!("skipped: no network namespace (needs root: `unshare --net`)");
-        return;
-    }
-    let _serial = serial();
-    let r = realtime_fault_run(
+    let Some(r) = realtime_fault_run(
         "ecat_cable_2s",
         "7",
         "",
         "sleep 2; ip link set s0 down; sleep 2; ip link set s0 up",
-    );
+    ) else {
+        return;
+    };
     let all = format!("{}\n{}", r.stdout, r.stderr);
     assert_eq!(r.code, Some(5), "{all}");
     assert!(r.stdout.contains("all lost"), "one whole-bus loss: {all}");
