@@ -342,6 +342,12 @@ fn second_daemon_is_refused_and_the_first_is_undisturbed() {
             && err.contains(&format!("pid {}", d.pid())),
         "{err}"
     );
+    // Refused before its RT thread set anything up: a FIFO thread on the first daemon's CPU,
+    // locking the process's memory, would starve the joints there (docs/design.md item 17).
+    assert!(
+        !err.contains("rtmaster: rt:"),
+        "the second daemon applied its real-time settings before it was refused: {err}"
+    );
     let after = status_raw(&prefix).expect("the first still answers");
     assert!(after.contains("phase=running"), "{after}");
     assert!(after.contains(&format!("pid={}", d.pid())), "{after}");

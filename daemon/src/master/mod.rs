@@ -660,9 +660,10 @@ fn hold_cpu_latency_limit(
 
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
 ///
-/// Order: the RT thread first applies its real-time settings and reports what is in force (the
-/// log's metadata records that line); then the supervisor (which refuses a second daemon before
-/// anything is written), then the logger; then the RT thread creates the bus and runs.
+/// Order: the supervisor takes the daemon's lock first, so that a second daemon is refused before
+/// it sets anything real-time up (`supervisor::Claimed` says why); then the RT thread applies its
+/// real-time settings and reports what is in force (the log's metadata records that line); then
+/// the supervisor starts answering, the logger starts, and the RT thread creates the bus and runs.
 pub fn start(
     cfg: Config,
     kind: ControllerKind,
@@ -676,6 +677,7 @@ pub fn start(
     board.master_id.store(id, Relaxed);
     let (report_tx, report_rx) = std::sync::mpsc::channel::<String>();
     let (go_tx, go_rx) = std::sync::mpsc::channel::<Go>();
+    let claimed = supervisor::claim(&cfg, board.clone())?;
     let b = board.clone();
     let rt_cfg = cfg.clone();
     let thread = std::thread::Builder::new()
@@ -805,11 +807,19 @@ pub fn start(
                 joint_names: cfg.joint_names().map(String::from).collect(),
             })
         })
-        .map_err(|e| format!("spawn RT thread: {e}"))?;
+        .map_err(|e| format!("spawn RT thread: {e}"));
+    let thread = match thread {
+        Ok(t) => t,
+        Err(e) => {
+            claimed.release();
+            return Err(e);
+        }
+    };
     // On any error below, dropping `go_tx` ends the RT thread before it touches the bus.
-    let rt_settings = report_rx
-        .recv()
-        .map_err(|_| "the RT thread died during set-up".to_string())?;
+    let Ok(rt_settings) = report_rx.recv() else {
+        claimed.release();
+        return Err("the RT thread died during set-up".to_string());
+    };
     eprintln!("rtmaster: rt: {rt_settings}");
     let log_dir_note = cfg.log.dir.clone();
     let session = session_name();
@@ -833,8 +843,8 @@ pub fn start(
         rt_settings,
         joint_count: cfg.joint_count(),
     };
-    let sup = supervisor::start(&cfg, board.clone(), info)?;
-    // Only now (a second daemon has been refused): finish a crashed predecessor's files, in a
+    let sup = claimed.serve(info);
+    // Only now (no second daemon gets here): finish a crashed predecessor's files, in a
     // child process (`rtmaster salvage`, on CPU 0 at normal priority) so that a large file
     // neither delays the start nor touches this process's memory map. A thread reaps it.
     if cfg.log.enabled && cfg.log.recover_crashed {

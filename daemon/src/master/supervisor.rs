@@ -148,6 +148,33 @@ pub struct Supervisor {
     thread: std::thread::JoinHandle<()>,
 }
 
+/// The daemon's lock, taken: the supervisor thread holds the status service but answers nothing
+/// until it is told the run's facts (`serve`). The lock comes first so that a second daemon is
+/// refused before its RT thread exists: that thread's set-up (SCHED_FIFO on the RT CPU,
+/// `mlockall` of the whole process) would otherwise run, at the RT priority, beside the first
+/// daemon's joints and starve them (docs/design.md item 17).
+pub struct Claimed {
+    thread: std::thread::JoinHandle<()>,
+    info_tx: mpsc::Sender<RunInfo>,
+}
+
+impl Claimed {
+    /// Start answering `status`/`stop` and the mailbox checks with these facts.
+    pub fn serve(self, info: RunInfo) -> Supervisor {
+        // A send fails only if the thread is gone, which `join` then reports.
+        let _ = self.info_tx.send(info);
+        Supervisor {
+            thread: self.thread,
+        }
+    }
+
+    /// Give the lock back without serving (the daemon failed to start after taking it).
+    pub fn release(self) {
+        drop(self.info_tx);
+        let _ = self.thread.join();
+    }
+}
+
 impl Supervisor {
     pub fn join(self) {
         let _ = self.thread.join();
@@ -196,9 +223,13 @@ fn wrong_slot(cfg: &Config, joint: &str, device_index: usize) -> String {
     )
 }
 
-pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Supervisor, String> {
+/// Take the daemon's lock (the exclusively created status service) and the joints' mailbox
+/// clients on the supervisor thread; fails at once, naming the running daemon, if another holds
+/// the prefix.
+pub fn claim(cfg: &Config, board: Arc<Board>) -> Result<Claimed, String> {
     let cfg = cfg.clone();
     let (tx, rx) = mpsc::channel::<Result<(), String>>();
+    let (info_tx, info_rx) = mpsc::channel::<RunInfo>();
     let thread = std::thread::Builder::new()
         .name("rtmaster-supervisor".into())
         .spawn(move || {
@@ -239,6 +270,10 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
                     let _ = tx.send(Err(e));
                     return;
                 }
+            };
+            // The daemon gave up after taking the lock: release it (drop the ports) and end.
+            let Ok(info) = info_rx.recv() else {
+                return;
             };
             let names: Vec<String> = cfg.joint_names().map(String::from).collect();
             let expected: Vec<Identity> = names.iter().map(|n| Identity::expected(&cfg, n).expect("joint")).collect();
@@ -376,7 +411,7 @@ pub fn start(cfg: &Config, board: Arc<Board>, info: RunInfo) -> Result<Superviso
         })
         .map_err(|e| format!("spawn supervisor: {e}"))?;
     match rx.recv() {
-        Ok(Ok(())) => Ok(Supervisor { thread }),
+        Ok(Ok(())) => Ok(Claimed { thread, info_tx }),
         Ok(Err(e)) => {
             let _ = thread.join();
             Err(e)
