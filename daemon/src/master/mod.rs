@@ -658,6 +658,33 @@ fn hold_cpu_latency_limit(
     }
 }
 
+/// Where the kernel cannot honour a 0-µs latency limit (no cpuidle driver: idle CPUs halt
+/// whatever the limit), keep the CPUs awake with idle-priority pollers instead
+/// (`rtmaster_rt::idle_poll` says why and what it costs). Only for the realtime clock, and only
+/// for the strictest limit, 0: a larger one allows some sleep, which HLT may or may not be.
+fn poll_idle_cpus(
+    limit_us: i64,
+    clock: ClockMode,
+) -> (
+    Option<rtmaster_shared::rt::idle_poll::IdlePollers>,
+    Option<String>,
+) {
+    use rtmaster_shared::rt::idle_poll;
+    if clock != ClockMode::Realtime || limit_us != 0 || idle_poll::kernel_honours_latency_limit() {
+        return (None, None);
+    }
+    match idle_poll::start_on_allowed_cpus() {
+        Ok(p) => (Some(p), None),
+        Err(e) => (
+            None,
+            Some(format!(
+                "realtime.cpu_latency_limit_us = 0 on a kernel without a cpuidle driver ({}): {e}",
+                idle_poll::CPUIDLE_DRIVER
+            )),
+        ),
+    }
+}
+
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
 ///
 /// Order: the supervisor takes the daemon's lock first, so that a second daemon is refused before
@@ -687,8 +714,16 @@ pub fn start(
             // Held until this thread's loop is over (dropped with the closure's locals).
             let (_latency_limit, latency_warning) =
                 hold_cpu_latency_limit(cfg.realtime.cpu_latency_limit_us, clock);
+            // Before this thread pins itself and turns FIFO: the pollers start from its settings.
+            let (pollers, poll_warning) = poll_idle_cpus(cfg.realtime.cpu_latency_limit_us, clock);
             let mut report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
             report.warnings.extend(latency_warning);
+            report.warnings.extend(poll_warning);
+            if let Some(p) = &pollers {
+                report.idle_poll_cpus = p.cpus.clone();
+            }
+            // Held, like the limit, until this thread's loop is over.
+            let _pollers = pollers;
             for w in &report.warnings {
                 eprintln!("rtmaster: warning: real-time setting refused, carrying on: {w}");
             }

@@ -14,6 +14,7 @@ use rtmaster_config as config;
 
 mod affinity;
 mod faults;
+pub mod idle_poll;
 pub mod limits;
 mod memory;
 pub mod pm_qos;

@@ -59,6 +59,9 @@ pub struct RtReport {
     pub timer_slack_ns: u64,
     /// The system-wide CPU wake-up latency limit in force (`pm_qos`), µs; `None` if unreadable.
     pub cpu_latency_limit_us: Option<i32>,
+    /// CPUs an `idle_poll` poller keeps out of halt for this run (set by the caller that started
+    /// them; empty: none).
+    pub idle_poll_cpus: Vec<usize>,
     /// One line per requested setting that is not in force, and why.
     pub warnings: Vec<String>,
 }
@@ -96,6 +99,7 @@ pub fn read_report() -> RtReport {
         memory_locked_kib,
         timer_slack_ns,
         cpu_latency_limit_us: crate::pm_qos::in_force_us(),
+        idle_poll_cpus: Vec::new(),
         warnings,
     }
 }
@@ -107,7 +111,7 @@ impl fmt::Display for RtReport {
         write!(
             f,
             "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} \
-             cpu_latency_limit_us={} warnings=",
+             cpu_latency_limit_us={} idle_poll_cpus={} warnings=",
             self.policy,
             self.priority,
             if cpus.is_empty() {
@@ -120,6 +124,16 @@ impl fmt::Display for RtReport {
             match self.cpu_latency_limit_us {
                 Some(us) => us.to_string(),
                 None => "unknown".to_string(),
+            },
+            if self.idle_poll_cpus.is_empty() {
+                "none".to_string()
+            } else {
+                let cpus: Vec<String> = self
+                    .idle_poll_cpus
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect();
+                cpus.join(",")
             },
         )?;
         if self.warnings.is_empty() {

@@ -188,6 +188,7 @@ fn report_is_one_line_with_every_field() {
         "memory_locked_kib=",
         "timer_slack_ns=",
         "cpu_latency_limit_us=",
+        "idle_poll_cpus=none",
         "warnings=",
     ] {
         assert!(line.contains(key), "{line}");
@@ -253,5 +254,60 @@ fn a_cpu_latency_limit_lasts_as_long_as_it_is_held() {
                 "{e}"
             );
         }
+    }
+}
+
+/// The threads of this process named `name`, with their scheduling policy.
+fn threads_named(name: &str) -> Vec<(i32, i32)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+        let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
+        if comm.trim() == name {
+            let tid: i32 = entry.file_name().to_string_lossy().parse().unwrap();
+            // SAFETY: sched_getscheduler only reads the policy of the thread `tid`.
+            found.push((tid, unsafe { libc::sched_getscheduler(tid) }));
+        }
+    }
+    found
+}
+
+/// A poller runs SCHED_IDLE, pinned to its CPU, one per CPU asked for, and is gone once dropped
+/// (SCHED_IDLE needs no privilege, so this runs anywhere).
+#[test]
+fn idle_pollers_run_sched_idle_on_their_cpu_until_dropped() {
+    use crate::idle_poll;
+    let pollers = idle_poll::start(&[0, 0]).expect("SCHED_IDLE needs no privilege");
+    assert_eq!(pollers.cpus, [0], "one poller per CPU");
+    let found = threads_named("rtmaster-idle-p");
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].1, libc::SCHED_IDLE);
+    let affinity = std::fs::read_to_string(format!("/proc/self/task/{}/status", found[0].0))
+        .unwrap()
+        .lines()
+        .find(|l| l.starts_with("Cpus_allowed_list:"))
+        .map(|l| l.split(':').nth(1).unwrap().trim().to_string());
+    assert_eq!(affinity.as_deref(), Some("0"));
+    drop(pollers);
+    assert!(no_poller_within_1_s(), "joined when dropped");
+    let bad = idle_poll::start(&[usize::MAX]).expect_err("no such CPU");
+    assert!(bad.to_string().contains("idle poller for CPU"), "{bad}");
+    assert!(
+        no_poller_within_1_s(),
+        "nothing left spinning after a failure"
+    );
+}
+
+/// A joined thread leaves /proc/self/task a moment after `join` returns (its exit clears the
+/// join futex before the kernel reaps it).
+fn no_poller_within_1_s() -> bool {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(1);
+    loop {
+        if threads_named("rtmaster-idle-p").is_empty() {
+            return true;
+        }
+        if std::time::Instant::now() > until {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
 }
