@@ -128,7 +128,7 @@ impl LegIntegrator {
     /// A joint without static friction has nothing to hold it: it never locks.
     #[inline(always)]
     fn can_stick(&self, i: usize) -> bool {
-        self.model.friction[i].static_nm > 0.0
+        self.model.friction[i].static_nm() > 0.0
     }
 
     #[inline(always)]
@@ -166,7 +166,7 @@ impl LegIntegrator {
             let mut worst: Option<(usize, f64)> = None;
             for i in 0..N {
                 if stuck[i] {
-                    let excess = x[i].abs() - self.model.friction[i].static_nm;
+                    let excess = x[i].abs() - self.model.friction[i].static_nm();
                     if excess > 0.0 && worst.is_none_or(|(_, e)| excess > e) {
                         worst = Some((i, excess));
                     }

@@ -120,7 +120,7 @@ fn frictionless_leg_conserves_energy_under_full_gravity() {
 fn torque_below_static_friction_holds_above_moves() {
     let cfg = upright();
     let it = LegIntegrator::from_config(&cfg);
-    let fs = it.model.friction[0].static_nm;
+    let fs = it.model.friction[0].static_nm();
     // The COMs sit slightly forward of the links: gravity loads every joint a little even at q = 0.
     // Compensate it, so only the applied excess acts against friction.
     let g0 = it.model.dynamics.gravity(&Vector3::zeros());
@@ -144,17 +144,66 @@ fn torque_below_static_friction_holds_above_moves() {
 
 #[test]
 fn sliding_friction_is_coulomb_viscous_stribeck() {
-    let f = JointFriction {
-        coulomb_nm: 0.3,
-        static_nm: 0.39,
-        stribeck_velocity_rad_s: 0.02,
-        viscous_nms_per_rad: 0.5,
-    };
+    let f = JointFriction::new(0.3, 0.39, 0.02, 0.5);
     assert!((f.sliding_nm(0.0, 1.0) + 0.39).abs() < 1e-15);
     assert!((f.sliding_nm(1.0, 1.0) + 0.3 + 0.5).abs() < 1e-12);
     assert!((f.sliding_nm(-1.0, 1.0) - 0.3 - 0.5).abs() < 1e-12);
     let at_vs = f.sliding_nm(0.02, 1.0) + 0.5 * 0.02;
     assert!((at_vs + 0.3 + 0.09 * (-1.0f64).exp()).abs() < 1e-12);
+}
+
+/// Skipping `exp` where the Stribeck term cannot change the level gives exactly the bits of the
+/// formula that always calls it, across the threshold, for the default joints and for edge cases
+/// (no Coulomb level, no static excess, a Coulomb level at a power of two, a large excess).
+#[test]
+fn skipping_a_negligible_stribeck_term_changes_no_bit() {
+    let reference = |c: f64, s: f64, vs: f64, visc: f64, v: f64, direction: f64| {
+        let dir = if v > 0.0 {
+            1.0
+        } else if v < 0.0 {
+            -1.0
+        } else {
+            direction
+        };
+        let x = v / vs;
+        -dir * (c + (s - c) * (-x * x).exp()) - visc * v
+    };
+    let cases = [
+        (0.30, 0.39, 0.02, 0.5),
+        (0.25, 0.325, 0.02, 0.4),
+        (0.20, 0.26, 0.02, 0.3),
+        (0.0, 0.0, 0.02, 0.5),
+        (0.5, 0.5, 0.01, 0.0),
+        (0.25, 2.5, 0.05, 0.1),
+        (1.0, 1.3, 0.003, 0.0),
+        (0.3, 3.0, 1e-4, 2.0),
+    ];
+    let mut skipped = 0;
+    for (c, s, vs, visc) in cases {
+        let f = JointFriction::new(c, s, vs, visc);
+        let t = JointFriction::stribeck_negligible_x2(c, s - c);
+        // Velocities spread over 0 .. 40 v_s (x² up to 1600, past the threshold and 746), with a
+        // dense stretch just either side of the threshold, both signs.
+        let x_t = t.max(0.0).sqrt();
+        let mut vs_list: Vec<f64> = (0..=40_000).map(|k| k as f64 * 1e-3 * vs).collect();
+        vs_list.extend((-2000..=2000).map(|k| (x_t + k as f64 * 1e-6) * vs));
+        for v in vs_list {
+            for v in [v, -v] {
+                for dir in [1.0, -1.0] {
+                    let got = f.sliding_nm(v, dir);
+                    let want = reference(c, s, vs, visc, v, dir);
+                    assert_eq!(got.to_bits(), want.to_bits(), "c {c} s {s} vs {vs} v {v}");
+                    let x = v / vs;
+                    skipped += usize::from(x * x > t);
+                }
+            }
+        }
+    }
+    // The shortcut is taken (the test compares both branches, not only the exp one).
+    assert!(skipped > 100_000, "{skipped}");
+    // The default joints' threshold sits near x² = 38 (|v| > 6.2 v_s), far below underflow's 746.
+    let t = JointFriction::stribeck_negligible_x2(0.3, 0.09);
+    assert!((35.0..40.0).contains(&t), "{t}");
 }
 
 #[test]
