@@ -142,6 +142,18 @@ impl LegIntegrator {
             self.can_stick(i) && (j.stuck || (j.qd_rad_s == 0.0 && j.release_dir == 0))
         });
         let mut release_dir: [i8; N] = std::array::from_fn(|i| state.joints[i].release_dir);
+        if !stuck.contains(&true) {
+            // Every joint slides (most sub-steps): the first pass of the loop below, M q̈ = τ − C q̇
+            // − g + τ_f, the same operations; with no locked joint there is nothing to release.
+            let a: [[f64; N]; N] = std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
+            let b: [f64; N] = std::array::from_fn(|i| {
+                rhs0[i]
+                    + self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]))
+            });
+            let x = Vector3::from(lu3::solve(a, b).unwrap_or([f64::NAN; N]));
+            self.advance(state, &stuck, &release_dir, &x);
+            return;
+        }
         let mut x = Vector3::zeros();
         // A sliding joint's friction depends on its velocity and release direction only, neither
         // of which changes once it slides: computed once per sub-step (the same value every pass).
@@ -181,6 +193,19 @@ impl LegIntegrator {
                 None => break,
             }
         }
+        self.advance(state, &stuck, &release_dir, &x);
+    }
+
+    /// Semi-implicit Euler with the switch model: the joints' new velocities from the accelerations
+    /// `x` (the holding torques for locked joints), then the positions from the new velocities.
+    #[inline(always)]
+    fn advance(
+        &self,
+        state: &mut LegState,
+        stuck: &[bool; N],
+        release_dir: &[i8; N],
+        x: &Vector3<f64>,
+    ) {
         let dt = self.dt_s;
         for i in 0..N {
             let j = &mut state.joints[i];
