@@ -135,8 +135,6 @@ impl LegIntegrator {
     fn substep(&self, state: &mut LegState, torque_nm: &[f64; N]) {
         let q = state.q();
         let qd = state.qd();
-        let (m, bias) = self.model.dynamics.mass_matrix_and_bias(&q, &qd);
-        let rhs0 = Vector3::from_fn(|i, _| torque_nm[i] - bias[i]);
         let mut stuck: [bool; N] = std::array::from_fn(|i| {
             let j = &state.joints[i];
             self.can_stick(i) && (j.stuck || (j.qd_rad_s == 0.0 && j.release_dir == 0))
@@ -145,15 +143,20 @@ impl LegIntegrator {
         if !stuck.contains(&true) {
             // Every joint slides (most sub-steps): the first pass of the loop below, M q̈ = τ − C q̇
             // − g + τ_f, the same operations; with no locked joint there is nothing to release.
-            let a: [[f64; N]; N] = std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
-            let b: [f64; N] = std::array::from_fn(|i| {
-                rhs0[i]
-                    + self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]))
+            // The friction comes first: its `exp` calls then have few values live across them
+            // (after M and the bias they spilled and reloaded a dozen registers each).
+            let friction_nm: [f64; N] = std::array::from_fn(|i| {
+                self.model.friction[i].sliding_nm(qd[i], f64::from(release_dir[i]))
             });
+            let (m, bias) = self.model.dynamics.mass_matrix_and_bias(&q, &qd);
+            let a: [[f64; N]; N] = std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]));
+            let b: [f64; N] = std::array::from_fn(|i| (torque_nm[i] - bias[i]) + friction_nm[i]);
             let x = Vector3::from(lu3::solve(a, b).unwrap_or([f64::NAN; N]));
             self.advance(state, &stuck, &release_dir, &x);
             return;
         }
+        let (m, bias) = self.model.dynamics.mass_matrix_and_bias(&q, &qd);
+        let rhs0 = Vector3::from_fn(|i, _| torque_nm[i] - bias[i]);
         let mut x = Vector3::zeros();
         // A sliding joint's friction depends on its velocity and release direction only, neither
         // of which changes once it slides: computed once per sub-step (the same value every pass).
