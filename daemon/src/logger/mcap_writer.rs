@@ -46,6 +46,10 @@ pub const MAX_CHANNELS: usize = 8;
 /// A chunk closes before a message would start beyond this many uncompressed bytes (what
 /// `mcap::WriteOptions::chunk_size` did), whatever the flush period: bounds the chunk buffer.
 pub const CHUNK_LIMIT_BYTES: usize = 1 << 20;
+/// Chunk index entries reserved when the buffers are made: a file of up to this many chunks
+/// (≈ 4 min at the default 250-ms flush) allocates nothing for its index; beyond, the vector
+/// grows as a `Vec` does (`tests/tests/logger_memory.rs` measures both).
+pub const CHUNK_INDEX_RESERVED: usize = 1024;
 /// Message record header: opcode, length, channel id, sequence, log time, publish time.
 const MESSAGE_HEADER_BYTES: usize = 1 + 8 + 2 + 4 + 8 + 8;
 
@@ -97,7 +101,7 @@ impl Buffers {
             chunk: Vec::with_capacity(512 << 10),
             compressed: Vec::with_capacity(256 << 10),
             index: Default::default(),
-            chunk_indexes: Vec::with_capacity(1024),
+            chunk_indexes: Vec::with_capacity(CHUNK_INDEX_RESERVED),
             zstd: zstd::bulk::Compressor::new(zstd_level)?,
         })
     }
