@@ -27,18 +27,18 @@ pub mod data_type {
     pub const VISIBLE_STRING: u16 = 0x0009;
 }
 
-/// SDO abort codes (ETG.1000.6 Table 41) this server sends.
+/// SDO abort codes (ETG.1000.6 Table 41, CiA 301's) this server sends. The two the iceoryx2
+/// mailbox sends as well are defined once, beside it (`rtmaster_protocol::mailbox_abort`).
 pub mod abort {
+    pub use rtmaster_protocol::mailbox_abort::{DEVICE_STATE, NO_OBJECT};
     pub const COMMAND_SPECIFIER: u32 = 0x0504_0001;
     pub const UNSUPPORTED_ACCESS: u32 = 0x0601_0000;
     pub const READ_ONLY: u32 = 0x0601_0002;
     pub const SUBINDEX_0_NOT_ZERO: u32 = 0x0601_0003;
     pub const OBJECT_TOO_LARGE: u32 = 0x0601_0005;
-    pub const NO_OBJECT: u32 = 0x0602_0000;
     pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
     pub const NO_SUBINDEX: u32 = 0x0609_0011;
     pub const VALUE_RANGE: u32 = 0x0609_0030;
-    pub const DEVICE_STATE: u32 = 0x0800_0022;
 }
 
 /// Mailbox types (ETG.1000.4 Table 29) and the mailbox header length.
@@ -121,47 +121,35 @@ impl ObjectDictionary {
         self.set(index, 0, data_type, access, value);
     }
 
-    /// A record or array of 32/16-bit values: subindex 0 (UNSIGNED8) is their number.
-    pub fn array_u32(&mut self, index: u16, access: Access, values: &[u32]) {
-        self.set(
-            index,
-            0,
-            data_type::UNSIGNED8,
-            access,
-            &[values.len() as u8],
-        );
-        for (i, v) in values.iter().enumerate() {
-            self.set(
-                index,
-                i as u8 + 1,
-                data_type::UNSIGNED32,
-                access,
-                &v.to_le_bytes(),
-            );
+    /// A record or array: subindex 0 (UNSIGNED8) = `count`, subindices 1.. = `entries`, each
+    /// of `entry_type`.
+    fn array<const N: usize>(
+        &mut self,
+        index: u16,
+        access: Access,
+        count: usize,
+        entry_type: u16,
+        entries: impl IntoIterator<Item = [u8; N]>,
+    ) {
+        self.set(index, 0, data_type::UNSIGNED8, access, &[count as u8]);
+        for (i, v) in entries.into_iter().enumerate() {
+            self.set(index, i as u8 + 1, entry_type, access, &v);
         }
+    }
+
+    /// A record or array of 32-bit values: subindex 0 (UNSIGNED8) is their number.
+    pub fn array_u32(&mut self, index: u16, access: Access, values: &[u32]) {
+        let entries = values.iter().map(|v| v.to_le_bytes());
+        self.array(index, access, values.len(), data_type::UNSIGNED32, entries);
     }
 
     /// An array of PDO indices (0x1C12/0x1C13) with `capacity` subindices, the first
     /// `values.len()` assigned.
     pub fn assignment(&mut self, index: u16, capacity: u8, values: &[u16]) {
+        let slots =
+            (0..usize::from(capacity)).map(|i| values.get(i).copied().unwrap_or(0).to_le_bytes());
         let access = Access::ReadWritePreOp;
-        self.set(
-            index,
-            0,
-            data_type::UNSIGNED8,
-            access,
-            &[values.len() as u8],
-        );
-        for i in 0..capacity {
-            let v = values.get(usize::from(i)).copied().unwrap_or(0);
-            self.set(
-                index,
-                i + 1,
-                data_type::UNSIGNED16,
-                access,
-                &v.to_le_bytes(),
-            );
-        }
+        self.array(index, access, values.len(), data_type::UNSIGNED16, slots);
     }
 
     fn find(&self, index: u16, subindex: u8) -> Result<usize, usize> {
@@ -183,6 +171,15 @@ impl ObjectDictionary {
     fn has_object(&self, index: u16) -> bool {
         let i = self.entries.partition_point(|e| e.index < index);
         self.entries.get(i).is_some_and(|e| e.index == index)
+    }
+
+    /// The abort for an entry that is not there: its object is, or is not either.
+    fn missing(&self, index: u16) -> u32 {
+        if self.has_object(index) {
+            abort::NO_SUBINDEX
+        } else {
+            abort::NO_OBJECT
+        }
     }
 
     fn u8_at(&self, index: u16, subindex: u8) -> Option<u8> {
@@ -326,22 +323,14 @@ impl ObjectDictionary {
     }
 
     fn upload(&self, index: u16, sub: u8) -> Result<Vec<u8>, u32> {
-        match self.get(index, sub) {
-            Some(e) => Ok(e.value.clone()),
-            None if self.has_object(index) => Err(abort::NO_SUBINDEX),
-            None => Err(abort::NO_OBJECT),
-        }
+        self.get(index, sub)
+            .map(|e| e.value.clone())
+            .ok_or_else(|| self.missing(index))
     }
 
     /// A download's checks and effect.
     pub fn download(&mut self, index: u16, sub: u8, data: &[u8], pre_op: bool) -> Result<(), u32> {
-        let Some(e) = self.get(index, sub) else {
-            return Err(if self.has_object(index) {
-                abort::NO_SUBINDEX
-            } else {
-                abort::NO_OBJECT
-            });
-        };
+        let e = self.get(index, sub).ok_or_else(|| self.missing(index))?;
         match e.access {
             Access::ReadOnly => return Err(abort::READ_ONLY),
             Access::ReadWritePreOp if !pre_op => return Err(abort::DEVICE_STATE),
