@@ -5,7 +5,7 @@
 //! code paths against our ESCs' mailbox and SDO server.
 
 use ethercrab::error::{Error, MailboxError};
-use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
+use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, Timeouts};
 use rtmaster_config::Config;
 use rtmaster_ethercat::clock::monotonic_ns;
 use rtmaster_ethercat::device;
@@ -39,30 +39,64 @@ fn line(cfg: &Config) -> Line {
     )
 }
 
-fn timeouts() -> Timeouts {
-    Timeouts {
+/// Room for 16 frames in flight of up to 1100 bytes each.
+type Storage = PduStorage<16, { PduStorage::element_size(1100) }>;
+/// What ethercrab's init returns: the SubDevices found, in PRE-OP.
+type PreOpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI>;
+
+/// A MainDevice on `storage` and the pump between it and a line of `cfg`'s joints.
+fn main_device<'sto>(
+    storage: &'sto Storage,
+    cfg: &Config,
+) -> (MainDevice<'sto>, Pump<'sto, Loopback>) {
+    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
+    let timeouts = Timeouts {
         pdu: Duration::from_millis(50),
         ..Default::default()
+    };
+    let md = MainDevice::new(pdu_loop, timeouts, MainDeviceConfig::default());
+    (md, Pump::new(tx, rx, Loopback::new(line(cfg))))
+}
+
+/// 20 s from now: the bound on start-up and on the CoE steps.
+fn start_up_deadline() -> u64 {
+    monotonic_ns() + 20_000_000_000
+}
+
+/// `fut`'s value: it completes before `deadline` and succeeds, or the test fails naming `what`.
+fn complete<T, E: std::fmt::Debug>(
+    pump: &mut Pump<Loopback>,
+    fut: impl Future<Output = Result<T, E>>,
+    deadline: u64,
+    what: &str,
+) -> T {
+    match run_until(pump, fut, deadline) {
+        Some(Ok(v)) => v,
+        Some(Err(e)) => panic!("{what}: {e:?}"),
+        None => panic!("{what}: not within the deadline"),
     }
+}
+
+/// 1 s from now: the bound on one exchange.
+fn in_one_second() -> u64 {
+    monotonic_ns() + 1_000_000_000
+}
+
+/// ethercrab's own start-up (SII, mailbox, PDI sizing over CoE) up to PRE-OP.
+fn init(md: &MainDevice, pump: &mut Pump<Loopback>, deadline: u64) -> PreOpGroup {
+    let fut = md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns);
+    complete(pump, fut, deadline, "init")
 }
 
 #[test]
 fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
     let cfg = Config::default_config();
     let n = cfg.joint_count();
-    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
-    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
-    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
-    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
-    let deadline = monotonic_ns() + 20_000_000_000;
+    let storage = Storage::new();
+    let (md, mut pump) = main_device(&storage, &cfg);
+    let deadline = start_up_deadline();
 
-    let group = run_until(
-        &mut pump,
-        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
-        deadline,
-    )
-    .expect("init within the deadline")
-    .expect("init");
+    let group = init(&md, &mut pump, deadline);
     assert_eq!(group.len(), n);
     for (i, sd) in group.iter(&md).enumerate() {
         let id = sd.identity();
@@ -84,9 +118,7 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
         assert_eq!(e.al_status(), (2, 0), "PRE-OP after init");
     }
 
-    let group = run_until(&mut pump, group.into_op(&md), deadline)
-        .expect("OP within the deadline")
-        .expect("into_op");
+    let group = complete(&mut pump, group.into_op(&md), deadline, "into_op");
     for e in &pump.wire.line.escs {
         assert_eq!(e.al_status(), (8, 0), "OP");
     }
@@ -127,9 +159,7 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
             }
             .write(&mut sd.outputs_raw_mut());
         }
-        let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 1_000_000_000)
-            .expect("in time")
-            .expect("tx_rx");
+        let r = complete(&mut pump, group.tx_rx(&md), in_one_second(), "tx_rx");
         assert_eq!(r.working_counter, 3 * n as u16, "LRW: 3 per SubDevice");
         for (i, sd) in group.iter(&md).enumerate() {
             let got = CstInputs::read(&sd.inputs_raw());
@@ -150,21 +180,11 @@ fn ethercrab_brings_software_escs_to_op_and_exchanges_cst_process_data() {
 #[test]
 fn a_late_reply_is_counted_and_the_exchange_goes_on() {
     let cfg = Config::default_config();
-    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
-    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
-    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
-    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
-    let deadline = monotonic_ns() + 20_000_000_000;
-    let group = run_until(
-        &mut pump,
-        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
-        deadline,
-    )
-    .unwrap()
-    .unwrap();
-    let group = run_until(&mut pump, group.into_op(&md), deadline)
-        .unwrap()
-        .unwrap();
+    let storage = Storage::new();
+    let (md, mut pump) = main_device(&storage, &cfg);
+    let deadline = start_up_deadline();
+    let group = init(&md, &mut pump, deadline);
+    let group = complete(&mut pump, group.into_op(&md), deadline, "into_op");
     // The reply is held back past our deadline: the exchange gives up (None), its slot is freed.
     pump.wire.hold = true;
     let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 2_000_000);
@@ -173,9 +193,7 @@ fn a_late_reply_is_counted_and_the_exchange_goes_on() {
     // have ended here for good, issue #293).
     pump.wire.release();
     for _ in 0..3 {
-        let r = run_until(&mut pump, group.tx_rx(&md), monotonic_ns() + 1_000_000_000)
-            .expect("in time")
-            .expect("tx_rx");
+        let r = complete(&mut pump, group.tx_rx(&md), in_one_second(), "tx_rx");
         assert_eq!(r.working_counter, 3 * cfg.joint_count() as u16);
     }
     assert_eq!(pump.counters.late_or_unknown, 1);
@@ -185,18 +203,10 @@ fn a_late_reply_is_counted_and_the_exchange_goes_on() {
 fn the_masters_coe_steps_read_identity_and_mapping_and_assign_pdos() {
     let cfg = Config::default_config();
     let n = cfg.joint_count();
-    let storage: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
-    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
-    let md = MainDevice::new(pdu_loop, timeouts(), MainDeviceConfig::default());
-    let mut pump = Pump::new(tx, rx, Loopback::new(line(&cfg)));
-    let deadline = monotonic_ns() + 20_000_000_000;
-    let group = run_until(
-        &mut pump,
-        md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(monotonic_ns),
-        deadline,
-    )
-    .unwrap()
-    .unwrap();
+    let storage = Storage::new();
+    let (md, mut pump) = main_device(&storage, &cfg);
+    let deadline = start_up_deadline();
+    let group = init(&md, &mut pump, deadline);
     for (i, sd) in group.iter(&md).enumerate() {
         // Joint 0 keeps its default assignment; the others get the CST PDOs without the echo.
         let assign = if i == 0 {
@@ -207,9 +217,12 @@ fn the_masters_coe_steps_read_identity_and_mapping_and_assign_pdos() {
                 tx: &[0x1A01],
             }
         };
-        let c = run_until(&mut pump, setup::configure(&sd, assign), deadline)
-            .expect("in time")
-            .expect("CoE steps");
+        let c = complete(
+            &mut pump,
+            setup::configure(&sd, assign),
+            deadline,
+            "CoE steps",
+        );
         let want = device::expected_identity(&cfg, i).unwrap();
         assert_eq!(c.identity, want, "0x1018 of SubDevice {i}");
         let name = cfg.joint_names().nth(i).unwrap();
@@ -257,15 +270,16 @@ fn the_masters_coe_steps_read_identity_and_mapping_and_assign_pdos() {
         let r = run_until(&mut pump, sd.sdo_write(0x6040, 0, 5u32), deadline).unwrap();
         assert_eq!(code(r), 0x0607_0010, "length does not match");
         // The mailbox still works after the aborts.
-        let v = run_until(&mut pump, sd.sdo_read::<u32>(0x1000, 0), deadline)
-            .unwrap()
-            .unwrap();
+        let v = complete(
+            &mut pump,
+            sd.sdo_read::<u32>(0x1000, 0),
+            deadline,
+            "sdo_read",
+        );
         assert_eq!(v, device::DEVICE_TYPE);
     }
     // ethercrab sizes the process data over CoE from the assignments just written.
-    let group = run_until(&mut pump, group.into_op(&md), deadline)
-        .unwrap()
-        .unwrap();
+    let group = complete(&mut pump, group.into_op(&md), deadline, "into_op");
     let cst = PdoLayout::cst();
     for (i, sd) in group.iter(&md).enumerate() {
         let want = if i == 0 {
@@ -299,9 +313,7 @@ fn the_masters_coe_steps_read_identity_and_mapping_and_assign_pdos() {
         }
         .write_layout(&l, &mut sd.outputs_raw_mut());
     }
-    let r = run_until(&mut pump, group.tx_rx(&md), deadline)
-        .unwrap()
-        .unwrap();
+    let r = complete(&mut pump, group.tx_rx(&md), deadline, "tx_rx");
     assert_eq!(r.working_counter, 3 * n as u16);
     for (i, sd) in group.iter(&md).enumerate() {
         let l = if i == 0 { PdoLayout::rtmaster() } else { cst };
