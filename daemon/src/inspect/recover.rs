@@ -209,179 +209,245 @@ pub fn recover_into(
     limits: Limits,
     name: &Path,
 ) -> Result<Recovered, String> {
-    let output = name;
-    let e =
-        |what: &str, err: &dyn std::fmt::Display| format!("{}: {what}: {err}", output.display());
-    // Like every writer of ours: held while writing, so a salvage never takes the half-written
-    // output for a crashed log.
-    let _ = files::lock_for_writing(&out_file);
-    let mut writer: Writer<BufWriter<File>> = crate::logger::write_options(3)
-        .create(BufWriter::new(out_file))
-        .map_err(|x| e("start MCAP", &x))?;
-    let mut out = Recovered::default();
-    let mut first_error: Option<String> = None;
+    let mut salvage = Salvage::start(out_file, name)?;
     for (path, source) in sources {
-        let defs = definitions(source, path, limits)?;
-        let mut schemas: HashMap<u16, u16> = HashMap::new();
-        let mut channels: HashMap<u16, u16> = HashMap::new();
-        // Channels not defined where the reader met their messages: rebuilt once (Some), or
-        // known to be beyond repair (None).
-        let mut rebuilt: HashMap<u16, Option<u16>> = HashMap::new();
+        salvage.copy_input(path, source, limits)?;
+    }
+    salvage.finish(sources)
+}
+
+/// An error of the output `name`'s: what failed, and why.
+fn fail(name: &Path, what: &str, err: &dyn std::fmt::Display) -> String {
+    format!("{}: {what}: {err}", name.display())
+}
+
+/// The output being written, and what has gone into it so far.
+struct Salvage<'a> {
+    writer: Writer<BufWriter<File>>,
+    out: Recovered,
+    /// What errors call the output.
+    name: &'a Path,
+}
+
+/// One input's schema and channel ids mapped to the output's, and its definitions wherever they
+/// are in the file.
+struct InputIds {
+    defs: Definitions,
+    schemas: HashMap<u16, u16>,
+    channels: HashMap<u16, u16>,
+    /// Channels not defined where the reader met their messages: rebuilt once (Some), or known
+    /// to be beyond repair (None).
+    rebuilt: HashMap<u16, Option<u16>>,
+}
+
+impl<'a> Salvage<'a> {
+    fn start(out_file: File, name: &'a Path) -> Result<Salvage<'a>, String> {
+        // Like every writer of ours: held while writing, so a salvage never takes the
+        // half-written output for a crashed log.
+        let _ = files::lock_for_writing(&out_file);
+        let writer = crate::logger::write_options(3)
+            .create(BufWriter::new(out_file))
+            .map_err(|x| fail(name, "start MCAP", &x))?;
+        Ok(Salvage {
+            writer,
+            out: Recovered::default(),
+            name,
+        })
+    }
+
+    /// Every readable record of one input, then what its reader skipped; the first error of the
+    /// output ends the copy (the records after it are not written).
+    fn copy_input(&mut self, path: &Path, source: &File, limits: Limits) -> Result<(), String> {
+        let mut ids = InputIds {
+            defs: definitions(source, path, limits)?,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            rebuilt: HashMap::new(),
+        };
+        let mut first_error: Option<String> = None;
         let report = read::read_open(source, path, limits, |item| {
-            if first_error.is_some() {
-                return;
-            }
-            let r: Result<(), String> = (|| {
-                match item {
-                    Item::Schema {
-                        id,
-                        name,
-                        encoding,
-                        data,
-                    } => {
-                        let new = writer
-                            .add_schema(&name, &encoding, &data)
-                            .map_err(|x| e("schema", &x))?;
-                        schemas.insert(id, new);
-                    }
-                    Item::Channel {
-                        id,
-                        schema_id,
-                        topic,
-                        message_encoding,
-                        metadata,
-                    } => {
-                        let sid = if schema_id == 0 {
-                            0
-                        } else {
-                            *schemas.get(&schema_id).ok_or("channel before its schema")?
-                        };
-                        let new = writer
-                            .add_channel(sid, &topic, &message_encoding, &metadata)
-                            .map_err(|x| e("channel", &x))?;
-                        channels.insert(id, new);
-                    }
-                    Item::Message { header, data } => {
-                        let id = header.channel_id;
-                        let known = channels.get(&id).copied();
-                        let ch = match known {
-                            Some(ch) => Some(ch),
-                            None => *rebuilt.entry(id).or_insert_with(|| {
-                                rebuild_channel(&mut writer, &defs, id, &data).map(
-                                    |(ch, how, topic)| {
-                                        out.rebuilt_channels.push((path.clone(), id, topic, how));
-                                        ch
-                                    },
-                                )
-                            }),
-                        };
-                        let Some(ch) = ch else {
-                            out.orphaned_messages += 1;
-                            return Ok(());
-                        };
-                        writer
-                            .write_to_known_channel(
-                                &MessageHeader {
-                                    channel_id: ch,
-                                    ..header
-                                },
-                                &data,
-                            )
-                            .map_err(|x| e("write", &x))?;
-                        out.messages += 1;
-                    }
-                    Item::Metadata { name, metadata } => {
-                        writer
-                            .write_metadata(&Metadata { name, metadata })
-                            .map_err(|x| e("metadata", &x))?;
-                        out.metadata += 1;
-                    }
-                    Item::Attachment {
-                        log_time,
-                        create_time,
-                        name,
-                        media_type,
-                        data,
-                    } => {
-                        writer
-                            .attach(&Attachment {
-                                log_time,
-                                create_time,
-                                name,
-                                media_type,
-                                data: Cow::Owned(data),
-                            })
-                            .map_err(|x| e("attachment", &x))?;
-                        out.attachments += 1;
-                    }
-                }
-                Ok(())
-            })();
-            if let Err(msg) = r {
+            if first_error.is_none()
+                && let Err(msg) = self.copy_item(&mut ids, path, item)
+            {
                 first_error = Some(msg);
             }
         })?;
-        if let Some(msg) = first_error.take() {
+        if let Some(msg) = first_error {
             return Err(msg);
         }
+        self.account(path, source, report);
+        Ok(())
+    }
+
+    fn copy_item(&mut self, ids: &mut InputIds, path: &Path, item: Item) -> Result<(), String> {
+        let name = self.name;
+        match item {
+            Item::Schema {
+                id,
+                name: schema,
+                encoding,
+                data,
+            } => {
+                let new = self
+                    .writer
+                    .add_schema(&schema, &encoding, &data)
+                    .map_err(|x| fail(name, "schema", &x))?;
+                ids.schemas.insert(id, new);
+            }
+            Item::Channel {
+                id,
+                schema_id,
+                topic,
+                message_encoding,
+                metadata,
+            } => {
+                let sid = if schema_id == 0 {
+                    0
+                } else {
+                    *ids.schemas
+                        .get(&schema_id)
+                        .ok_or("channel before its schema")?
+                };
+                let new = self
+                    .writer
+                    .add_channel(sid, &topic, &message_encoding, &metadata)
+                    .map_err(|x| fail(name, "channel", &x))?;
+                ids.channels.insert(id, new);
+            }
+            Item::Message { header, data } => self.copy_message(ids, path, header, &data)?,
+            Item::Metadata {
+                name: key,
+                metadata,
+            } => {
+                self.writer
+                    .write_metadata(&Metadata {
+                        name: key,
+                        metadata,
+                    })
+                    .map_err(|x| fail(name, "metadata", &x))?;
+                self.out.metadata += 1;
+            }
+            Item::Attachment {
+                log_time,
+                create_time,
+                name: file_name,
+                media_type,
+                data,
+            } => {
+                self.writer
+                    .attach(&Attachment {
+                        log_time,
+                        create_time,
+                        name: file_name,
+                        media_type,
+                        data: Cow::Owned(data),
+                    })
+                    .map_err(|x| fail(name, "attachment", &x))?;
+                self.out.attachments += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// A message on its output channel; on a channel rebuilt for it if its definition was lost
+    /// (counted as orphaned if it cannot be).
+    fn copy_message(
+        &mut self,
+        ids: &mut InputIds,
+        path: &Path,
+        header: MessageHeader,
+        data: &[u8],
+    ) -> Result<(), String> {
+        let id = header.channel_id;
+        let ch = match ids.channels.get(&id).copied() {
+            Some(ch) => Some(ch),
+            None => *ids.rebuilt.entry(id).or_insert_with(|| {
+                rebuild_channel(&mut self.writer, &ids.defs, id, data).map(|(ch, how, topic)| {
+                    let rebuilt = (path.to_path_buf(), id, topic, how);
+                    self.out.rebuilt_channels.push(rebuilt);
+                    ch
+                })
+            }),
+        };
+        let Some(ch) = ch else {
+            self.out.orphaned_messages += 1;
+            return Ok(());
+        };
+        let header = MessageHeader {
+            channel_id: ch,
+            ..header
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|x| fail(self.name, "write", &x))?;
+        self.out.messages += 1;
+        Ok(())
+    }
+
+    /// What the reader of one input skipped: the torn end of a crashed input apart, as lost.
+    fn account(&mut self, path: &Path, source: &File, report: read::FileReport) {
         let mut lost = report.lost;
         if !report.complete {
-            out.incomplete_inputs.push(path.clone());
+            self.out.incomplete_inputs.push(path.to_path_buf());
             let len = source.metadata().map_or(u64::MAX, |m| m.len());
             if lost.last().is_some_and(|l| l.bytes.1 == len) {
                 let tail = lost.pop().expect("checked");
-                out.torn_ends.push((path.clone(), tail));
+                self.out.torn_ends.push((path.to_path_buf(), tail));
             }
         }
-        out.lost.extend(lost.into_iter().map(|l| (path.clone(), l)));
+        let lost = lost.into_iter().map(|l| (path.to_path_buf(), l));
+        self.out.lost.extend(lost);
     }
-    writer
-        .write_metadata(&Metadata {
-            name: "rtmaster_recovered".into(),
-            metadata: BTreeMap::from([
-                (
-                    "sources".to_string(),
-                    sources
-                        .iter()
-                        .map(|(p, _)| p.display().to_string())
-                        .collect::<Vec<_>>()
-                        .join(","),
-                ),
-                ("messages".to_string(), out.messages.to_string()),
-                (
-                    "incomplete_sources".to_string(),
-                    out.incomplete_inputs.len().to_string(),
-                ),
-                (
-                    "lost".to_string(),
-                    out.lost
-                        .iter()
-                        .map(|(p, l)| format!("{}: {}", p.display(), l.describe()))
-                        .collect::<Vec<_>>()
-                        .join("; "),
-                ),
-                (
-                    "orphaned_messages".to_string(),
-                    out.orphaned_messages.to_string(),
-                ),
-                (
-                    "torn_ends".to_string(),
-                    out.torn_ends
-                        .iter()
-                        .map(|(p, l)| format!("{}: {}", p.display(), l.describe()))
-                        .collect::<Vec<_>>()
-                        .join("; "),
-                ),
-            ]),
-        })
-        .map_err(|x| e("metadata", &x))?;
-    writer.finish().map_err(|x| e("finish", &x))?;
-    let file = writer
-        .into_inner()
-        .into_inner()
-        .map_err(|x| e("flush", &x.error()))?;
-    file.sync_all().map_err(|x| e("fsync", &x))?;
-    Ok(out)
+
+    /// The `rtmaster_recovered` metadata, the summary and the footer; then flushed and fsynced.
+    fn finish(mut self, sources: &[(PathBuf, File)]) -> Result<Recovered, String> {
+        let name = self.name;
+        let provenance = provenance(sources, &self.out);
+        self.writer
+            .write_metadata(&provenance)
+            .map_err(|x| fail(name, "metadata", &x))?;
+        self.writer.finish().map_err(|x| fail(name, "finish", &x))?;
+        let file = self
+            .writer
+            .into_inner()
+            .into_inner()
+            .map_err(|x| fail(name, "flush", &x.error()))?;
+        file.sync_all().map_err(|x| fail(name, "fsync", &x))?;
+        Ok(self.out)
+    }
+}
+
+/// What the copy came from and what it lacks, as the metadata record `rtmaster_recovered`.
+fn provenance(sources: &[(PathBuf, File)], out: &Recovered) -> Metadata {
+    let described = |losses: &[(PathBuf, Loss)]| {
+        losses
+            .iter()
+            .map(|(p, l)| format!("{}: {}", p.display(), l.describe()))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let sources = sources
+        .iter()
+        .map(|(p, _)| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(",");
+    Metadata {
+        name: "rtmaster_recovered".into(),
+        metadata: BTreeMap::from([
+            ("sources".to_string(), sources),
+            ("messages".to_string(), out.messages.to_string()),
+            (
+                "incomplete_sources".to_string(),
+                out.incomplete_inputs.len().to_string(),
+            ),
+            ("lost".to_string(), described(&out.lost)),
+            (
+                "orphaned_messages".to_string(),
+                out.orphaned_messages.to_string(),
+            ),
+            ("torn_ends".to_string(), described(&out.torn_ends)),
+        ]),
+    }
 }
 
 /// Channel `id` of the input, met on a message before (or without) its definition: defined in the
