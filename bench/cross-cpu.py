@@ -7,8 +7,8 @@ Every figure is a wake-up on CPU 1 at SCHED_FIFO 80, 1 kHz, measured in one sess
 rotated round by round (ABCD ABCD ...):
 
   ct-alone         cyclictest on CPU 1, nothing else running: the machine's floor
-  ct-polled        cyclictest on CPU 1 with a SCHED_IDLE busy loop on it (`chrt -i 0`), so that the
-                   CPU never halts between wake-ups: the floor rtmaster's idle pollers aim at on a
+  ct-polled        cyclictest on CPU 1 with a SCHED_IDLE busy loop on CPUs 0 and 1 (`chrt -i 0`), so
+                   that no CPU halts between wake-ups: the floor rtmaster's idle pollers aim at on a
                    kernel without a cpuidle driver (shared/rt/src/idle_poll.rs)
   ct-two-aligned   cyclictest with a second thread on CPU 0 whose timer fires at the same instants
                    (`-t 2 -a 0,1 --aligned=0`): what a simultaneous timer on the other vCPU costs
@@ -77,13 +77,15 @@ def cyclictest(work, name, seconds, threads):
 
 
 def polled(run):
-    """Run `run()` with a SCHED_IDLE busy loop on CPU 1 (what an idle poller does)."""
-    spinner = subprocess.Popen(["chrt", "-i", "0", "taskset", "-c", "1", "sh", "-c", "while :; do :; done"])
+    """Run `run()` with a SCHED_IDLE busy loop on CPUs 0 and 1 (what rtmaster's idle pollers do)."""
+    spinners = [subprocess.Popen(["chrt", "-i", "0", "taskset", "-c", str(cpu), "sh", "-c", "while :; do :; done"])
+                for cpu in (0, 1)]
     try:
         return run()
     finally:
-        spinner.kill()
-        spinner.wait()
+        for s in spinners:
+            s.kill()
+            s.wait()
 
 
 def config_with(base, work, master_cpu, emulator_cpu, latency_limit_us=None):

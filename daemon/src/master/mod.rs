@@ -1,7 +1,8 @@
 //! `rtmaster run`: the real-time master daemon over iceoryx2.
 //!
 //! Threads: the RT thread (ports, cycle loop; SCHED_FIFO, pinned, memory locked), the supervisor
-//! (lock, status, mailbox identity checks), the log drain. They share only the atomic [`board`].
+//! (lock, status, mailbox identity checks), the log drain, and with `realtime.idle_poll` one
+//! SCHED_IDLE poller per run CPU (`rtmaster_rt::idle_poll`). They share only the atomic [`board`].
 
 mod alloc_probe;
 pub mod board;
@@ -658,27 +659,29 @@ fn hold_cpu_latency_limit(
     }
 }
 
-/// Where the kernel cannot honour a 0-µs latency limit (no cpuidle driver: idle CPUs halt
-/// whatever the limit), keep the CPUs awake with idle-priority pollers instead
-/// (`rtmaster_rt::idle_poll` says why and what it costs). Only for the realtime clock, and only
-/// for the strictest limit, 0: a larger one allows some sleep, which HLT may or may not be.
+/// `realtime.idle_poll`: where the kernel cannot honour a latency limit (no cpuidle driver: idle
+/// CPUs halt whatever the limit), keep the CPUs awake with idle-priority pollers instead
+/// (`rtmaster_rt::idle_poll` says why and what it costs). Only for the realtime clock.
+///
+/// The CPUs are the run's: the master's and the joints' (`realtime.master_cpu`, `emulator_cpu`),
+/// whatever this process's own affinity (under systemd `CPUAffinity` is the RT CPU alone).
 fn poll_idle_cpus(
-    limit_us: i64,
+    rt: &rtmaster_shared::config::RealtimeConfig,
     clock: ClockMode,
 ) -> (
     Option<rtmaster_shared::rt::idle_poll::IdlePollers>,
     Option<String>,
 ) {
     use rtmaster_shared::rt::idle_poll;
-    if clock != ClockMode::Realtime || limit_us != 0 || idle_poll::kernel_honours_latency_limit() {
+    if clock != ClockMode::Realtime || !rt.idle_poll || idle_poll::kernel_honours_latency_limit() {
         return (None, None);
     }
-    match idle_poll::start_on_allowed_cpus() {
+    match idle_poll::start(&[rt.master_cpu, rt.emulator_cpu]) {
         Ok(p) => (Some(p), None),
         Err(e) => (
             None,
             Some(format!(
-                "realtime.cpu_latency_limit_us = 0 on a kernel without a cpuidle driver ({}): {e}",
+                "realtime.idle_poll = true on a kernel without a cpuidle driver ({}): {e}",
                 idle_poll::CPUIDLE_DRIVER
             )),
         ),
@@ -715,7 +718,7 @@ pub fn start(
             let (_latency_limit, latency_warning) =
                 hold_cpu_latency_limit(cfg.realtime.cpu_latency_limit_us, clock);
             // Before this thread pins itself and turns FIFO: the pollers start from its settings.
-            let (pollers, poll_warning) = poll_idle_cpus(cfg.realtime.cpu_latency_limit_us, clock);
+            let (pollers, poll_warning) = poll_idle_cpus(&cfg.realtime, clock);
             let mut report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
             report.warnings.extend(latency_warning);
             report.warnings.extend(poll_warning);

@@ -161,7 +161,9 @@ pub struct Claimed {
 impl Claimed {
     /// Start answering `status`/`stop` and the mailbox checks with these facts.
     pub fn serve(self, info: RunInfo) -> Supervisor {
-        // A send fails only if the thread is gone, which `join` then reports.
+        // A send fails only if the thread is gone (its set-up already reported): nothing to tell.
+        // Until this point the lock is held but nobody answers: `rtmaster status`/`stop` during
+        // the RT thread's set-up wait for their timeout and say the daemon did not answer.
         let _ = self.info_tx.send(info);
         Supervisor {
             thread: self.thread,

@@ -371,6 +371,13 @@ pub struct RealtimeConfig {
     /// itself. Costs this much CPU per cycle on `master_cpu`. Optional like the key above.
     #[serde(default = "default_wake_spin_us")]
     pub wake_spin_us: u64,
+    /// On a kernel that cannot honour `cpu_latency_limit_us` (no cpuidle driver: idle CPUs always
+    /// halt), keep `master_cpu` and `emulator_cpu` awake with SCHED_IDLE pollers while the
+    /// realtime loop runs (`rtmaster_rt::idle_poll`). Off by default: on the 2-CPU VMs it made the
+    /// typical wake-up 4× faster but the host stalled busy vCPUs more often (docs/performance.md,
+    /// "A kernel without a cpuidle driver"). Optional like the keys above.
+    #[serde(default)]
+    pub idle_poll: bool,
 }
 
 fn default_wake_spin_us() -> u64 {

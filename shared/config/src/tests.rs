@@ -214,17 +214,25 @@ fn realtime_wake_settings_are_bounded_and_optional() {
         e.to_string().contains("realtime.cpu_latency_limit_us"),
         "{e}"
     );
-    // Configuration files written before the two keys existed still load, with the defaults.
+    // Configuration files written before the three keys existed still load, with the defaults.
     let old = with(|t| {
         t.lines()
-            .filter(|l| !l.starts_with("wake_spin_us") && !l.starts_with("cpu_latency_limit_us"))
+            .filter(|l| {
+                !l.starts_with("wake_spin_us")
+                    && !l.starts_with("cpu_latency_limit_us")
+                    && !l.starts_with("idle_poll")
+            })
             .collect::<Vec<_>>()
             .join("\n")
     })
     .expect("a file without the optional keys");
     assert_eq!(
-        (old.realtime.cpu_latency_limit_us, old.realtime.wake_spin_us),
-        (0, 0)
+        (
+            old.realtime.cpu_latency_limit_us,
+            old.realtime.wake_spin_us,
+            old.realtime.idle_poll
+        ),
+        (0, 0, false)
     );
 }
 

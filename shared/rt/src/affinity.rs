@@ -2,6 +2,11 @@
 
 /// Pin the calling thread to `cpu` alone.
 pub(super) fn pin_to(cpu: usize) -> Result<(), String> {
+    pin_thread_to(0, cpu)
+}
+
+/// Pin thread `tid` of this process (0: the calling thread) to `cpu` alone.
+pub(super) fn pin_thread_to(tid: libc::pid_t, cpu: usize) -> Result<(), String> {
     let max_cpus = 8 * std::mem::size_of::<libc::cpu_set_t>();
     if cpu >= max_cpus {
         return Err(format!(
@@ -12,7 +17,7 @@ pub(super) fn pin_to(cpu: usize) -> Result<(), String> {
     let rc = unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set)
     };
     if rc == 0 {
         Ok(())

@@ -8,17 +8,22 @@
 //! (docs/performance.md, "A kernel without a cpuidle driver"). A poller does the same, at the lowest
 //! class: one SCHED_IDLE thread per CPU the run uses, spinning while nothing else is runnable, so
 //! the CPU is awake when the timer fires. The price is the one the limit already has where it is
-//! honoured (an idle CPU spins in POLL): the host sees the CPU 100 % busy.
+//! honoured (an idle CPU spins in POLL): the host sees the CPU 100 % busy, and on the shared VMs
+//! it stalls such a vCPU more often, which is why the daemon polls only when asked
+//! (`realtime.idle_poll`).
 //!
-//! A poller spins only once it runs SCHED_IDLE: a daemon started FIFO by systemd would otherwise
-//! spin at the RT priority for a moment. It spins on a plain load, not on `PAUSE`, which a
-//! hypervisor's pause-loop exiting takes for a spinning lock and answers with a VM exit.
+//! A poller spins only once it runs SCHED_IDLE on its CPU, and it is the creating thread that
+//! makes it so (`sched_setscheduler`/`sched_setaffinity` on the poller's tid): the poller waits,
+//! blocked, until then. Set-up therefore never waits for an idle-class thread to get CPU time (on a
+//! busy or RT-held CPU it may get none), and a daemon started SCHED_FIFO by systemd never has a
+//! FIFO thread spinning. It spins on a plain load, not on `PAUSE`, which a hypervisor's
+//! pause-loop exiting takes for a spinning lock and answers with a VM exit. Stopping does not
+//! wait either: a poller sees the flag the next time it runs and ends.
 
 use std::io;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::mpsc;
-use std::thread::JoinHandle;
 
 /// The kernel's cpuidle driver.
 pub const CPUIDLE_DRIVER: &str = "/sys/devices/system/cpu/cpuidle/current_driver";
@@ -32,61 +37,69 @@ pub fn kernel_honours_latency_limit() -> bool {
     }
 }
 
-/// One poller on each CPU the calling thread may run on. The latency limit it stands in for is
-/// system-wide, so are the pollers: on the 2-CPU rig both the master's and the joints' CPU.
-/// Call it before the thread pins itself.
-pub fn start_on_allowed_cpus() -> io::Result<IdlePollers> {
-    start(&super::affinity::get())
-}
-
-/// Pollers running; dropping this stops and joins them.
+/// Pollers running; dropping this stops them (each ends the next time it gets the CPU).
 #[derive(Debug)]
 pub struct IdlePollers {
     stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
     /// The CPUs kept awake, ascending.
     pub cpus: Vec<usize>,
 }
 
-/// One SCHED_IDLE poller pinned to each of `cpus` (duplicates ignored). Fails, with no poller left
-/// running, if a thread cannot be made SCHED_IDLE or pinned.
+/// One SCHED_IDLE poller pinned to each of `cpus` (duplicates ignored). Fails, with every poller
+/// started so far stopped, if a thread cannot be created, made SCHED_IDLE or pinned.
 pub fn start(cpus: &[usize]) -> io::Result<IdlePollers> {
     let mut cpus = cpus.to_vec();
     cpus.sort_unstable();
     cpus.dedup();
     let mut pollers = IdlePollers {
         stop: Arc::new(AtomicBool::new(false)),
-        threads: Vec::new(),
         cpus: Vec::new(),
     };
     for &cpu in &cpus {
-        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
-        let stop = pollers.stop.clone();
-        let thread = std::thread::Builder::new()
-            .name(format!("rtmaster-idle-poll-{cpu}"))
-            .stack_size(64 * 1024)
-            .spawn(move || {
-                let set_up = become_idle().and_then(|()| super::affinity::pin_to(cpu));
-                let ok = set_up.is_ok();
-                let _ = ready_tx.send(set_up);
-                if ok {
-                    while !stop.load(Relaxed) {}
-                }
-            })?;
-        pollers.threads.push(thread);
-        match ready_rx.recv() {
-            Ok(Ok(())) => pollers.cpus.push(cpu),
-            Ok(Err(e)) => return Err(io::Error::other(format!("idle poller for CPU {cpu}: {e}"))),
-            Err(_) => return Err(io::Error::other(format!("idle poller for CPU {cpu} died"))),
-        }
+        start_one(cpu, &pollers.stop)
+            .map_err(|e| io::Error::other(format!("idle poller for CPU {cpu}: {e}")))?;
+        pollers.cpus.push(cpu);
     }
     Ok(pollers)
 }
 
-fn become_idle() -> Result<(), String> {
+fn start_one(cpu: usize, stop: &Arc<AtomicBool>) -> Result<(), String> {
+    // A bounded channel's slot is allocated here, by the creator: the poller itself never calls
+    // malloc, so it gets no allocator arena of its own (64 MiB of address space that `mlockall`
+    // would count).
+    let (tid_tx, tid_rx) = mpsc::sync_channel::<libc::pid_t>(1);
+    let released = Arc::new(AtomicBool::new(false));
+    let (stop_child, released_child) = (stop.clone(), released.clone());
+    let thread = std::thread::Builder::new()
+        .name(format!("rtmaster-idle-poll-{cpu}"))
+        .stack_size(64 * 1024)
+        .spawn(move || {
+            // SAFETY: gettid has no preconditions.
+            let _ = tid_tx.send(unsafe { libc::gettid() });
+            while !released_child.load(Relaxed) {
+                std::thread::park();
+            }
+            while !stop_child.load(Relaxed) {}
+        })
+        .map_err(|e| e.to_string())?;
+    let release = |r: Result<(), String>| {
+        if r.is_err() {
+            stop.store(true, Relaxed);
+        }
+        released.store(true, Relaxed);
+        thread.thread().unpark();
+        r
+    };
+    let Ok(tid) = tid_rx.recv() else {
+        return release(Err("died before it started".into()));
+    };
+    release(become_idle(tid).and_then(|()| super::affinity::pin_thread_to(tid, cpu)))
+}
+
+fn become_idle(tid: libc::pid_t) -> Result<(), String> {
     let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0 {
+    // SAFETY: `tid` is a thread of this process; `param` is a valid sched_param.
+    if unsafe { libc::sched_setscheduler(tid, libc::SCHED_IDLE, &param) } == 0 {
         Ok(())
     } else {
         Err(format!(
@@ -99,8 +112,5 @@ fn become_idle() -> Result<(), String> {
 impl Drop for IdlePollers {
     fn drop(&mut self) {
         self.stop.store(true, Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
     }
 }

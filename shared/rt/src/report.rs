@@ -111,7 +111,7 @@ impl fmt::Display for RtReport {
         write!(
             f,
             "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} \
-             cpu_latency_limit_us={} idle_poll_cpus={} warnings=",
+             cpu_latency_limit_us={} ",
             self.policy,
             self.priority,
             if cpus.is_empty() {
@@ -125,17 +125,18 @@ impl fmt::Display for RtReport {
                 Some(us) => us.to_string(),
                 None => "unknown".to_string(),
             },
-            if self.idle_poll_cpus.is_empty() {
-                "none".to_string()
-            } else {
-                let cpus: Vec<String> = self
-                    .idle_poll_cpus
-                    .iter()
-                    .map(ToString::to_string)
-                    .collect();
-                cpus.join(",")
-            },
         )?;
+        // Only where pollers run (the daemon's RT thread on a kernel without a cpuidle driver):
+        // the joints' line must fit the status reply's 128-byte field with its warnings.
+        if !self.idle_poll_cpus.is_empty() {
+            let cpus: Vec<String> = self
+                .idle_poll_cpus
+                .iter()
+                .map(ToString::to_string)
+                .collect();
+            write!(f, "idle_poll_cpus={} ", cpus.join(","))?;
+        }
+        f.write_str("warnings=")?;
         if self.warnings.is_empty() {
             f.write_str("none")
         } else {

@@ -188,7 +188,6 @@ fn report_is_one_line_with_every_field() {
         "memory_locked_kib=",
         "timer_slack_ns=",
         "cpu_latency_limit_us=",
-        "idle_poll_cpus=none",
         "warnings=",
     ] {
         assert!(line.contains(key), "{line}");
@@ -198,6 +197,20 @@ fn report_is_one_line_with_every_field() {
         ..report
     };
     assert!(with_warnings.to_string().ends_with("warnings=[a; b]"));
+    assert!(
+        !line.contains("idle_poll_cpus"),
+        "only where pollers run: {line}"
+    );
+    let polled = RtReport {
+        idle_poll_cpus: vec![0, 1],
+        ..with_warnings
+    };
+    assert!(
+        polled
+            .to_string()
+            .ends_with(" idle_poll_cpus=0,1 warnings=[a; b]"),
+        "{polled}"
+    );
 }
 
 #[test]
@@ -276,8 +289,10 @@ fn threads_named(name: &str) -> Vec<(i32, i32)> {
 #[test]
 fn idle_pollers_run_sched_idle_on_their_cpu_until_dropped() {
     use crate::idle_poll;
-    let pollers = idle_poll::start(&[0, 0]).expect("SCHED_IDLE needs no privilege");
-    assert_eq!(pollers.cpus, [0], "one poller per CPU");
+    // The first CPU this test may use (a runner may be restricted to others).
+    let cpu = crate::affinity::get()[0];
+    let pollers = idle_poll::start(&[cpu, cpu]).expect("SCHED_IDLE needs no privilege");
+    assert_eq!(pollers.cpus, [cpu], "one poller per CPU");
     let found = threads_named("rtmaster-idle-p");
     assert_eq!(found.len(), 1, "{found:?}");
     assert_eq!(found[0].1, libc::SCHED_IDLE);
@@ -286,9 +301,9 @@ fn idle_pollers_run_sched_idle_on_their_cpu_until_dropped() {
         .lines()
         .find(|l| l.starts_with("Cpus_allowed_list:"))
         .map(|l| l.split(':').nth(1).unwrap().trim().to_string());
-    assert_eq!(affinity.as_deref(), Some("0"));
+    assert_eq!(affinity.as_deref(), Some(cpu.to_string().as_str()));
     drop(pollers);
-    assert!(no_poller_within_1_s(), "joined when dropped");
+    assert!(no_poller_within_1_s(), "ended once dropped");
     let bad = idle_poll::start(&[usize::MAX]).expect_err("no such CPU");
     assert!(bad.to_string().contains("idle poller for CPU"), "{bad}");
     assert!(
@@ -297,8 +312,7 @@ fn idle_pollers_run_sched_idle_on_their_cpu_until_dropped() {
     );
 }
 
-/// A joined thread leaves /proc/self/task a moment after `join` returns (its exit clears the
-/// join futex before the kernel reaps it).
+/// A stopped poller ends the next time it runs, and leaves /proc/self/task a moment after.
 fn no_poller_within_1_s() -> bool {
     let until = std::time::Instant::now() + std::time::Duration::from_secs(1);
     loop {
