@@ -8,15 +8,15 @@ rotated round by round (ABCD ABCD ...):
 
   ct-alone         cyclictest on CPU 1, nothing else running: the machine's floor
   ct-polled        cyclictest on CPU 1 with a SCHED_IDLE busy loop on CPUs 0 and 1 (`chrt -i 0`), so
-                   that no CPU halts between wake-ups: the floor rtmaster's idle pollers aim at on a
-                   kernel without a cpuidle driver (shared/rt/src/idle_poll.rs)
+                   that no CPU halts between wake-ups: the floor rtmaster's idle pollers
+                   (`realtime.idle_poll`) aim at on a kernel without a cpuidle driver (shared/rt/src/idle_poll.rs)
   ct-two-aligned   cyclictest with a second thread on CPU 0 whose timer fires at the same instants
                    (`-t 2 -a 0,1 --aligned=0`): what a simultaneous timer on the other vCPU costs
   ct-beside-rig    cyclictest on CPU 1 while a whole `rtmaster launch` (master AND emulators moved
                    to CPU 0) runs on the other vCPU: what rtmaster's work there costs CPU 1
   rtmaster         `rtmaster launch`, the master on CPU 1, the emulators on CPU 0: the master's
                    own wake-up, from `rtmaster inspect --json`
-  rtmaster-nopoll  the same with `cpu_latency_limit_us = -1`: no latency request, no idle pollers
+  rtmaster-polled  the same with `realtime.idle_poll = true`: SCHED_IDLE pollers on CPUs 0 and 1
   rtmaster-emu1    `rtmaster launch`, the master and the emulators on CPU 1 (`emulator_cpu = 1`)
 
 If `rtmaster` ≈ `ct-beside-rig` > `ct-alone`, the master's extra latency is not in its own wake
@@ -88,13 +88,12 @@ def polled(run):
             s.wait()
 
 
-def config_with(base, work, master_cpu, emulator_cpu, latency_limit_us=None):
+def config_with(base, work, master_cpu, emulator_cpu, idle_poll=False):
     text = pathlib.Path(base).read_text()
-    if latency_limit_us is not None:
-        text = re.sub(r"(?m)^cpu_latency_limit_us = -?\d+", f"cpu_latency_limit_us = {latency_limit_us}", text)
+    text = re.sub(r"(?m)^idle_poll = \w+", f"idle_poll = {str(idle_poll).lower()}", text)
     text = re.sub(r"(?m)^master_cpu = \d+", f"master_cpu = {master_cpu}", text)
     text = re.sub(r"(?m)^emulator_cpu = \d+", f"emulator_cpu = {emulator_cpu}", text)
-    out = work / f"cfg-m{master_cpu}-e{emulator_cpu}-l{latency_limit_us}.toml"
+    out = work / f"cfg-m{master_cpu}-e{emulator_cpu}-p{int(idle_poll)}.toml"
     out.write_text(text)
     return out
 
@@ -143,7 +142,7 @@ def main():
     ap.add_argument("--pairs", type=int, default=3, help="rounds of the four variants")
     ap.add_argument("--seconds", type=float, default=10)
     ap.add_argument("--config", default=str(BENCH / "configs" / "six-joints-1khz.toml"))
-    ap.add_argument("--variants", default="ct-alone,ct-polled,rtmaster,rtmaster-nopoll")
+    ap.add_argument("--variants", default="ct-alone,ct-polled,rtmaster,rtmaster-polled")
     a = ap.parse_args()
     rtmaster = str(pathlib.Path(a.rtmaster).resolve())
     rows = []
@@ -152,7 +151,7 @@ def main():
         rig_on_cpu0 = config_with(a.config, work, 0, 0)
         master_on_cpu1 = config_with(a.config, work, 1, 0)
         all_on_cpu1 = config_with(a.config, work, 1, 1)
-        no_request = config_with(a.config, work, 1, 0, -1)
+        polled_rig = config_with(a.config, work, 1, 0, True)
         for r in range(1, a.pairs + 1):
             for variant in a.variants.split(","):
                 name = f"{variant}-{r}"
@@ -167,8 +166,8 @@ def main():
                     f = beside_rig(rtmaster, rig_on_cpu0, work, name, a.seconds)
                 elif variant == "rtmaster":
                     f = rtmaster_run(rtmaster, master_on_cpu1, work, name, a.seconds)
-                elif variant == "rtmaster-nopoll":
-                    f = rtmaster_run(rtmaster, no_request, work, name, a.seconds)
+                elif variant == "rtmaster-polled":
+                    f = rtmaster_run(rtmaster, polled_rig, work, name, a.seconds)
                 elif variant == "rtmaster-emu1":
                     f = rtmaster_run(rtmaster, all_on_cpu1, work, name, a.seconds)
                 else:
