@@ -173,6 +173,8 @@ fn skipping_a_negligible_stribeck_term_changes_no_bit() {
         (0.25, 0.325, 0.02, 0.4),
         (0.20, 0.26, 0.02, 0.3),
         (0.0, 0.0, 0.02, 0.5),
+        // No Coulomb level: the threshold is exp's underflow to exactly 0 (x² = 746).
+        (0.0, 0.3, 0.02, 0.5),
         (0.5, 0.5, 0.01, 0.0),
         (0.25, 2.5, 0.05, 0.1),
         (1.0, 1.3, 0.003, 0.0),
