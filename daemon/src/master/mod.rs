@@ -688,6 +688,132 @@ fn poll_idle_cpus(
     }
 }
 
+/// What the RT thread holds while its loop runs: the latency limit and the idle pollers.
+struct RtHold {
+    _latency_limit: Option<rtmaster_shared::rt::CpuLatencyLimit>,
+    _pollers: Option<rtmaster_shared::rt::idle_poll::IdlePollers>,
+}
+
+/// The RT thread's real-time set-up: the latency limit, the idle pollers (before the thread pins
+/// itself and turns FIFO: they start from its settings), then `rt::apply`. Returns what must be
+/// held for the loop's life and the read-back `rt:` line.
+fn set_up_rt_thread(cfg: &Config, clock: ClockMode, b: &Board) -> (RtHold, String) {
+    let (latency_limit, latency_warning) =
+        hold_cpu_latency_limit(cfg.realtime.cpu_latency_limit_us, clock);
+    let (pollers, poll_warning) = poll_idle_cpus(&cfg.realtime, clock);
+    let mut report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
+    report.warnings.extend(latency_warning);
+    report.warnings.extend(poll_warning);
+    if let Some(p) = &pollers {
+        report.idle_poll_cpus = p.cpus.clone();
+    }
+    for w in &report.warnings {
+        eprintln!("rtmaster: warning: real-time setting refused, carrying on: {w}");
+    }
+    // SAFETY: gettid has no preconditions.
+    b.rt_tid.store(unsafe { libc::gettid() }, Relaxed);
+    let hold = RtHold {
+        _latency_limit: latency_limit,
+        _pollers: pollers,
+    };
+    (hold, report.to_string())
+}
+
+/// The run's summary once the loop, the log drain and the supervisor are done; errors that
+/// explain a failure better (a start-up timeout's causes, identity refusals, the log's) are
+/// merged into the outcome's first.
+fn run_summary(
+    cfg: &Config,
+    kind: ControllerKind,
+    clock: ClockMode,
+    b: &Board,
+    mut out: cycle::RtOutcome,
+    drained: sink::DrainResult,
+    rt_settings: String,
+) -> RunSummary {
+    if let Some(e) = out.error.as_mut()
+        && e.starts_with("start-up timed out")
+    {
+        e.push_str(&startup_causes(b));
+    }
+    if out.error.is_none() {
+        let ids = b.identity_errors.lock().expect("identity errors");
+        if !ids.is_empty() {
+            out.error = Some(ids.join("; "));
+        }
+    }
+    if let Some(e) = drained.trace_error {
+        out.error.get_or_insert(format!("trace: {e}"));
+    }
+    if let Some(e) = drained.log_error {
+        out.error.get_or_insert(format!("log: {e}"));
+    }
+    let q = |h: &board::Histogram| {
+        [
+            h.quantile_ns(0.5),
+            h.quantile_ns(0.99),
+            h.quantile_ns(0.999),
+            h.max_ns(),
+        ]
+    };
+    let log_path = if cfg.log.enabled {
+        let dir = std::path::Path::new(&cfg.log.dir);
+        drained
+            .files
+            .first()
+            .and_then(|f| f.parent())
+            .unwrap_or(dir)
+            .display()
+            .to_string()
+    } else {
+        "disabled".into()
+    };
+    RunSummary {
+        end: out.end,
+        interruptions: out.interruptions,
+        control_cycles_done: if b.control_start.load(Relaxed) > 0 {
+            b.control_cycle.load(Relaxed) + 1
+        } else {
+            0
+        },
+        control_cycles_planned: cfg.cycle_count(),
+        error: out.error,
+        kind,
+        clock,
+        cycles: out.cycles,
+        control_cycles: out.control_cycles,
+        period_ns: cfg.cycle.period_ns,
+        wall_s: out.wall_ns as f64 * 1e-9,
+        control_wall_s: out.control_wall_ns as f64 * 1e-9,
+        wkc: [
+            b.wkc_complete.load(Relaxed),
+            b.wkc_incomplete.load(Relaxed),
+            b.wkc_zero.load(Relaxed),
+        ],
+        wkc_split: out.wkc,
+        missed_deadlines: b.missed_deadlines.load(Relaxed),
+        latency_ns: q(&b.latency),
+        round_trip_ns: q(&b.round_trip),
+        compute_ns: [
+            b.compute.quantile_ns(0.5),
+            b.compute.quantile_ns(0.99),
+            b.compute.max_ns(),
+        ],
+        log_drops: b.log_drops.load(Relaxed),
+        alloc_stash_hits: out.alloc.stash_hits,
+        alloc_system_calls: out.alloc.system_calls,
+        armed_cycles: out.armed_cycles,
+        table: drained.table,
+        events: drained.events,
+        log_path,
+        log: drained.log,
+        rt_settings,
+        faults_steady: out.faults_steady,
+        faults_loop: out.faults_loop,
+        joint_names: cfg.joint_names().map(String::from).collect(),
+    }
+}
+
 /// Start the daemon's threads. Fails at once if another daemon holds the prefix.
 ///
 /// Order: the supervisor takes the daemon's lock first, so that a second daemon is refused before
@@ -715,24 +841,7 @@ pub fn start(
         .spawn(move || {
             let cfg = rt_cfg;
             // Held until this thread's loop is over (dropped with the closure's locals).
-            let (_latency_limit, latency_warning) =
-                hold_cpu_latency_limit(cfg.realtime.cpu_latency_limit_us, clock);
-            // Before this thread pins itself and turns FIFO: the pollers start from its settings.
-            let (pollers, poll_warning) = poll_idle_cpus(&cfg.realtime, clock);
-            let mut report = rtmaster_shared::rt::apply(&RtRequest::master(&cfg.realtime));
-            report.warnings.extend(latency_warning);
-            report.warnings.extend(poll_warning);
-            if let Some(p) = &pollers {
-                report.idle_poll_cpus = p.cpus.clone();
-            }
-            // Held, like the limit, until this thread's loop is over.
-            let _pollers = pollers;
-            for w in &report.warnings {
-                eprintln!("rtmaster: warning: real-time setting refused, carrying on: {w}");
-            }
-            // SAFETY: gettid has no preconditions.
-            b.rt_tid.store(unsafe { libc::gettid() }, Relaxed);
-            let rt_settings = report.to_string();
+            let (_held, rt_settings) = set_up_rt_thread(&cfg, clock, &b);
             let _ = report_tx.send(rt_settings.clone());
             // The caller gave up (second daemon, log folder unwritable): nothing to run.
             let go = go_rx.recv().ok()?;
@@ -751,7 +860,7 @@ pub fn start(
                 inject,
                 probes: true,
             };
-            let mut out = match cfg.bus.transport {
+            let out = match cfg.bus.transport {
                 rtmaster_shared::config::BusTransport::Iceoryx2 => {
                     cycle::run(&params, &b, &mut sink)
                 }
@@ -763,87 +872,15 @@ pub fn start(
             b.phase.store(board::phase::FINISHED, Relaxed);
             let drained = drain.finish();
             sup.join();
-            if let Some(e) = out.error.as_mut()
-                && e.starts_with("start-up timed out")
-            {
-                e.push_str(&startup_causes(&b));
-            }
-            if out.error.is_none() {
-                let ids = b.identity_errors.lock().expect("identity errors");
-                if !ids.is_empty() {
-                    out.error = Some(ids.join("; "));
-                }
-            }
-            if let Some(e) = drained.trace_error {
-                out.error.get_or_insert(format!("trace: {e}"));
-            }
-            if let Some(e) = drained.log_error {
-                out.error.get_or_insert(format!("log: {e}"));
-            }
-            let q = |h: &board::Histogram| {
-                [
-                    h.quantile_ns(0.5),
-                    h.quantile_ns(0.99),
-                    h.quantile_ns(0.999),
-                    h.max_ns(),
-                ]
-            };
-            let log_path = if cfg.log.enabled {
-                let dir = std::path::Path::new(&cfg.log.dir);
-                drained
-                    .files
-                    .first()
-                    .and_then(|f| f.parent())
-                    .unwrap_or(dir)
-                    .display()
-                    .to_string()
-            } else {
-                "disabled".into()
-            };
-            Some(RunSummary {
-                end: out.end,
-                interruptions: out.interruptions,
-                control_cycles_done: if b.control_start.load(Relaxed) > 0 {
-                    b.control_cycle.load(Relaxed) + 1
-                } else {
-                    0
-                },
-                control_cycles_planned: cfg.cycle_count(),
-                error: out.error,
+            Some(run_summary(
+                &cfg,
                 kind,
                 clock,
-                cycles: out.cycles,
-                control_cycles: out.control_cycles,
-                period_ns: cfg.cycle.period_ns,
-                wall_s: out.wall_ns as f64 * 1e-9,
-                control_wall_s: out.control_wall_ns as f64 * 1e-9,
-                wkc: [
-                    b.wkc_complete.load(Relaxed),
-                    b.wkc_incomplete.load(Relaxed),
-                    b.wkc_zero.load(Relaxed),
-                ],
-                wkc_split: out.wkc,
-                missed_deadlines: b.missed_deadlines.load(Relaxed),
-                latency_ns: q(&b.latency),
-                round_trip_ns: q(&b.round_trip),
-                compute_ns: [
-                    b.compute.quantile_ns(0.5),
-                    b.compute.quantile_ns(0.99),
-                    b.compute.max_ns(),
-                ],
-                log_drops: b.log_drops.load(Relaxed),
-                alloc_stash_hits: out.alloc.stash_hits,
-                alloc_system_calls: out.alloc.system_calls,
-                armed_cycles: out.armed_cycles,
-                table: drained.table,
-                events: drained.events,
-                log_path,
-                log: drained.log,
+                &b,
+                out,
+                drained,
                 rt_settings,
-                faults_steady: out.faults_steady,
-                faults_loop: out.faults_loop,
-                joint_names: cfg.joint_names().map(String::from).collect(),
-            })
+            ))
         })
         .map_err(|e| format!("spawn RT thread: {e}"));
     let thread = match thread {
