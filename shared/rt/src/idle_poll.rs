@@ -93,20 +93,10 @@ fn start_one(cpu: usize, stop: &Arc<AtomicBool>) -> Result<(), String> {
     let Ok(tid) = tid_rx.recv() else {
         return release(Err("died before it started".into()));
     };
-    release(become_idle(tid).and_then(|()| super::affinity::pin_thread_to(tid, cpu)))
-}
-
-fn become_idle(tid: libc::pid_t) -> Result<(), String> {
-    let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: `tid` is a thread of this process; `param` is a valid sched_param.
-    if unsafe { libc::sched_setscheduler(tid, libc::SCHED_IDLE, &param) } == 0 {
-        Ok(())
-    } else {
-        Err(format!(
-            "SCHED_IDLE refused: {}",
-            io::Error::last_os_error()
-        ))
-    }
+    let set_up = super::sched::set_unprioritised(tid, libc::SCHED_IDLE)
+        .map_err(|e| format!("SCHED_IDLE refused: {e}"))
+        .and_then(|()| super::affinity::pin_thread_to(tid, cpu));
+    release(set_up)
 }
 
 impl Drop for IdlePollers {

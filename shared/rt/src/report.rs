@@ -107,17 +107,16 @@ pub fn read_report() -> RtReport {
 impl fmt::Display for RtReport {
     /// One line, `key=value` separated by spaces, for the log metadata and the start-up message.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let cpus: Vec<String> = self.cpus.iter().map(ToString::to_string).collect();
         write!(
             f,
             "policy={} priority={} cpus={} memory_locked_kib={} timer_slack_ns={} \
              cpu_latency_limit_us={} ",
             self.policy,
             self.priority,
-            if cpus.is_empty() {
+            if self.cpus.is_empty() {
                 "unknown".to_string()
             } else {
-                cpus.join(",")
+                cpu_list(&self.cpus)
             },
             self.memory_locked_kib,
             self.timer_slack_ns,
@@ -129,12 +128,7 @@ impl fmt::Display for RtReport {
         // Only where pollers run (the daemon's RT thread on a kernel without a cpuidle driver):
         // the joints' line must fit the status reply's 128-byte field with its warnings.
         if !self.idle_poll_cpus.is_empty() {
-            let cpus: Vec<String> = self
-                .idle_poll_cpus
-                .iter()
-                .map(ToString::to_string)
-                .collect();
-            write!(f, "idle_poll_cpus={} ", cpus.join(","))?;
+            write!(f, "idle_poll_cpus={} ", cpu_list(&self.idle_poll_cpus))?;
         }
         f.write_str("warnings=")?;
         if self.warnings.is_empty() {
@@ -143,4 +137,10 @@ impl fmt::Display for RtReport {
             write!(f, "[{}]", self.warnings.join("; "))
         }
     }
+}
+
+/// `0,1`: CPU numbers as the kernel's lists write them.
+fn cpu_list(cpus: &[usize]) -> String {
+    let cpus: Vec<String> = cpus.iter().map(ToString::to_string).collect();
+    cpus.join(",")
 }

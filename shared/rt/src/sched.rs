@@ -1,4 +1,5 @@
-//! Scheduling policy and priority of the calling thread.
+//! Scheduling policy and priority of the calling thread (or, for the policies without a priority,
+//! of another thread of this process).
 
 use thread_priority::{
     RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
@@ -17,17 +18,20 @@ pub(super) fn set(fifo_priority: Option<u8>) -> Result<(), String> {
             )
             .map_err(describe)
         }
-        None => {
-            // sched_setscheduler directly: thread-priority would also change the nice value.
-            let param = libc::sched_param { sched_priority: 0 };
-            // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
-            let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
-            if rc == 0 {
-                Ok(())
-            } else {
-                Err(std::io::Error::last_os_error().to_string())
-            }
-        }
+        // sched_setscheduler directly: thread-priority would also change the nice value.
+        None => set_unprioritised(0, libc::SCHED_OTHER),
+    }
+}
+
+/// Put thread `tid` of this process (0: the calling thread) under `policy`, one of the policies
+/// without a priority (SCHED_OTHER, SCHED_BATCH, SCHED_IDLE).
+pub(super) fn set_unprioritised(tid: libc::pid_t, policy: libc::c_int) -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: `tid` is 0 or a thread of this process; `param` is a valid sched_param.
+    if unsafe { libc::sched_setscheduler(tid, policy, &param) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
     }
 }
 
